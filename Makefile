@@ -1,0 +1,34 @@
+# Every target runs inside the project venv; `make install` creates it with only Python 3.10+.
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+export PYTHONHASHSEED := 0
+
+.PHONY: install data train test bench lint reproduce-small reproduce clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q -U pip
+
+install: $(BIN)/python
+	$(BIN)/python -m pip install -q -e '.[test]'
+
+data: install
+	$(BIN)/python -m multibody.data.generate articulated --out data/articulated_small --scenes 120 --seed 0
+
+train: install
+	$(BIN)/python train.py
+
+test:
+	$(BIN)/python -m pytest -q
+
+bench:
+	$(BIN)/python benchmarks/complexity.py
+	$(BIN)/python benchmarks/throughput.py
+	$(BIN)/python benchmarks/generate_speed.py
+
+lint:
+	$(BIN)/ruff check src tests benchmarks train.py eval.py
+
+clean:
+	rm -rf outputs multirun logs
