@@ -44,7 +44,9 @@ def require_dir(path: Path, layout_hint: str) -> Path:
     """Return ``path`` if it is a directory, else raise naming the expected layout."""
     path = Path(path)
     if not path.is_dir():
-        raise DataFormatError(f"dataset folder {path} does not exist; expected layout: {layout_hint}")
+        raise DataFormatError(
+            f"dataset folder {path} does not exist; expected layout: {layout_hint}"
+        )
     return path
 
 
@@ -65,7 +67,7 @@ def load_npy(path: Path, what: str = "array file") -> np.ndarray:
 
 
 def load_npz(path: Path, keys: tuple[str, ...], what: str = "scene file") -> dict[str, Any]:
-    """Read the named keys of a ``.npz`` file (pickled objects allowed, as the published files need)."""
+    """Read the named keys of a ``.npz`` file (pickles allowed: the published files need them)."""
     path = require_file(path, what)
     try:
         with np.load(path, allow_pickle=True) as archive:
@@ -105,7 +107,8 @@ def check_labels(labels: np.ndarray, source: str, n_points: int, min_label: int 
     labels = np.asarray(labels)
     if labels.ndim != 1 or labels.shape[0] != n_points:
         raise DataFormatError(
-            f"{source}: labels must have shape ({n_points},) to match the points, got {labels.shape}"
+            f"{source}: labels must have shape ({n_points},) to match the points, "
+            f"got {labels.shape}"
         )
     if not np.issubdtype(labels.dtype, np.integer):
         if np.issubdtype(labels.dtype, np.floating) and np.all(np.mod(labels, 1) == 0):
@@ -120,7 +123,7 @@ def check_labels(labels: np.ndarray, source: str, n_points: int, min_label: int 
 
 
 def random_rotation(mode: str, up_axis: int, generator: torch.Generator) -> torch.Tensor:
-    """A random rotation (3, 3): ``none`` (identity), ``up`` (about ``up_axis``) or ``so3`` (uniform)."""
+    """A random rotation (3, 3): ``none`` (identity), ``up`` (about ``up_axis``), ``so3``."""
     if mode == "none":
         return torch.eye(3)
     if mode == "up":
