@@ -237,6 +237,7 @@ class PairDataModule(L.LightningDataModule):
         num_workers: int = 0,
         augmentation: Augmentation | None = None,
         seed: int = 0,
+        generate: dict[str, Any] | None = None,
     ) -> None:
         super().__init__()
         if batch_size < 1:
@@ -247,7 +248,24 @@ class PairDataModule(L.LightningDataModule):
         self.num_workers = num_workers
         self.augmentation = augmentation
         self.seed = seed
+        self.generate = dict(generate) if generate else None
         self.datasets: dict[str, PairDataset] = {}
+
+    def is_present(self) -> bool:
+        """Whether ``root`` already holds this dataset (subclasses check their marker file)."""
+        return self.root.is_dir()
+
+    def prepare_data(self) -> None:
+        """Generate the synthetic dataset on first use when ``generate`` is configured.
+
+        ``generate`` = ``{kind, scenes, seed}`` (see :mod:`multibody.data.generate`); real
+        datasets leave it unset and must already be at ``root``.
+        """
+        if self.generate is None or self.is_present():
+            return
+        from multibody.data.generate import generate
+
+        generate(out=self.root, **self.generate)
 
     def make_dataset(self, split: str, augmentation: Augmentation | None) -> PairDataset:
         raise NotImplementedError
@@ -261,6 +279,10 @@ class PairDataModule(L.LightningDataModule):
 
     def setup(self, stage: str | None = None) -> None:
         require_dir(self.root, self.layout_hint)
+        if not self.is_present():
+            raise DataFormatError(
+                f"{self.root} does not hold this dataset; expected layout: {self.layout_hint}"
+            )
         splits = {"fit": ("train", "val"), "validate": ("val",), "test": ("test",)}
         for split in splits.get(stage or "", ("train", "val", "test")):
             self.dataset(split)
