@@ -1,0 +1,98 @@
+"""Point sampling and neighbourhoods: farthest point sampling, kNN, ball query, gathering.
+
+Everything depends on distances and indices only, so it commutes with rotations and
+translations of the input (up to float rounding at exact ties), which the equivariant
+backbone relies on. Distances are computed from coordinate differences (not the
+``|x|^2 + |y|^2 - 2 x.y`` expansion), which keeps them accurate to rounding and so makes
+rotated copies of a cloud pick the same neighbours.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+def _check_points(name: str, points: torch.Tensor) -> None:
+    if points.ndim != 3 or points.shape[-1] != 3:
+        raise ValueError(f"{name} must have shape (B, N, 3), got {tuple(points.shape)}")
+
+
+def pairwise_sq_dist(query: torch.Tensor, support: torch.Tensor) -> torch.Tensor:
+    """Squared Euclidean distances. query: (B, P, 3), support: (B, N, 3) -> (B, P, N)."""
+    return torch.cdist(query, support, compute_mode="donot_use_mm_for_euclid_dist").square()
+
+
+def farthest_point_sampling(points: torch.Tensor, m: int) -> torch.Tensor:
+    """Deterministic farthest point sampling: start at index 0, argmax ties go to the lowest index.
+
+    points: (B, N, 3) -> (B, m) long, in selection order (so prefixes are FPS samples too).
+    Unlike EPN's CUDA kernel, no point is excluded for lying near the origin.
+    """
+    _check_points("farthest_point_sampling: points", points)
+    b, n, _ = points.shape
+    if not 1 <= m <= n:
+        raise ValueError(f"farthest_point_sampling: m must be in [1, N={n}], got {m}")
+    idx = torch.zeros(b, m, dtype=torch.long, device=points.device)
+    min_d = torch.full((b, n), float("inf"), dtype=points.dtype, device=points.device)
+    batch = torch.arange(b, device=points.device)
+    last = torch.zeros(b, dtype=torch.long, device=points.device)
+    # The sequential dependency between picks is inherent to FPS; each step is vectorised.
+    for i in range(1, m):
+        d = (points - points[batch, last][:, None]).square().sum(-1)
+        min_d = torch.minimum(min_d, d)
+        last = min_d.argmax(dim=1)  # first maximum: ties go to the lowest index
+        idx[:, i] = last
+    return idx
+
+
+def knn(query: torch.Tensor, support: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """k nearest support points of each query point, sorted by ascending distance.
+
+    query: (B, P, 3), support: (B, N, 3) -> dist (B, P, k) Euclidean, idx (B, P, k) long.
+    """
+    _check_points("knn: query", query)
+    _check_points("knn: support", support)
+    if not 1 <= k <= support.shape[1]:
+        raise ValueError(f"knn: k must be in [1, N={support.shape[1]}], got {k}")
+    sq, idx = pairwise_sq_dist(query, support).topk(k, dim=-1, largest=False, sorted=True)
+    return sq.sqrt(), idx
+
+
+def ball_query(
+    query: torch.Tensor, support: torch.Tensor, radius: float, nsample: int
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The nearest ``nsample`` support points within ``radius`` of each query point.
+
+    query: (B, P, 3), support: (B, N, 3) -> idx (B, P, nsample) long, valid (B, P, nsample) bool.
+
+    Padding policy: neighbours are taken nearest first; slots beyond the points inside the ball
+    (distance < radius, strict), and slots beyond N, repeat the nearest support point and are
+    marked ``valid = False``, so consumers can give them zero weight. Unlike EPN's index-order
+    scan, the result does not depend on the order of the support points (up to exact ties).
+    """
+    if radius <= 0 or nsample < 1:
+        raise ValueError(f"ball_query: need radius > 0 and nsample >= 1, got {radius}, {nsample}")
+    k = min(nsample, support.shape[1])
+    dist, idx = knn(query, support, k)
+    valid = dist < radius
+    if k < nsample:
+        pad = nsample - k
+        idx = torch.cat([idx, idx[..., :1].expand(*idx.shape[:-1], pad)], dim=-1)
+        valid = torch.cat([valid, valid.new_zeros(*valid.shape[:-1], pad)], dim=-1)
+    idx = torch.where(valid, idx, idx[..., :1])
+    return idx, valid
+
+
+def gather_points(x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """Per-batch gather along the point axis: out[b, i...] = x[b, idx[b, i...]].
+
+    x: (B, N, *F), idx: (B, *I) long -> (B, *I, *F)
+    """
+    if x.shape[0] != idx.shape[0]:
+        raise ValueError(
+            f"gather_points: batch sizes differ, x {tuple(x.shape)} idx {tuple(idx.shape)}"
+        )
+    b, n = x.shape[:2]
+    offset = torch.arange(b, device=idx.device).view(b, *([1] * (idx.ndim - 1))) * n
+    flat = x.reshape(b * n, *x.shape[2:]).index_select(0, (idx + offset).reshape(-1))
+    return flat.reshape(*idx.shape, *x.shape[2:])
