@@ -1,0 +1,63 @@
+"""MotionMetrics: exact motions score zero, a known rotation error, slot matching."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from multibody.geometry.rotations import axis_angle_to_matrix
+from multibody.metrics.motion import MotionMetrics, motion_flow
+
+
+def two_part_scene():
+    torch.manual_seed(1)
+    pc1 = torch.rand(1, 40, 3)
+    labels = torch.tensor([[3] * 20 + [7] * 20])
+    rots = axis_angle_to_matrix(torch.tensor([[0.0, 0.3, 0.0], [0.1, 0.0, -0.2]]))
+    trans = torch.tensor([[0.1, 0.0, 0.0], [0.0, -0.05, 0.02]])
+    part = (labels[0] == 7).long()
+    moved = torch.einsum("nij,nj->ni", rots[part], pc1[0]) + trans[part]
+    return pc1, labels, (moved - pc1[0]).unsqueeze(0), rots, trans
+
+
+def test_exact_motions_in_permuted_slots_score_zero():
+    pc1, labels, flow, rots, trans = two_part_scene()
+    # Slot 2 = part "3", slot 0 = part "7", slot 1 empty.
+    hard = torch.where(labels[0] == 3, 2, 0)
+    masks = torch.nn.functional.one_hot(hard, 3).double().unsqueeze(0)
+    rot = torch.stack([rots[1], torch.eye(3), rots[0]]).unsqueeze(0)
+    tr = torch.stack([trans[1], torch.zeros(3), trans[0]]).unsqueeze(0)
+    m = MotionMetrics()
+    m.update(masks, rot, tr, pc1, flow, labels)
+    out = m.compute()
+    assert out["RotErr"] == pytest.approx(0.0, abs=1e-4)
+    assert out["TransErr"] == pytest.approx(0.0, abs=1e-6)
+    assert out["MotionEPE3D"] == pytest.approx(0.0, abs=1e-6)
+    implied = motion_flow(masks, rot.double(), tr.double(), pc1.double())
+    assert torch.allclose(implied, flow.double(), atol=1e-6)
+
+
+def test_known_rotation_error_and_identity_prediction():
+    pc1, labels, flow, rots, trans = two_part_scene()
+    hard = (labels[0] == 7).long()
+    masks = torch.nn.functional.one_hot(hard, 2).double().unsqueeze(0)
+    # Part 0 predicted exactly; part 1 predicted as identity, zero translation.
+    rot = torch.stack([rots[0], torch.eye(3)]).unsqueeze(0)
+    tr = torch.stack([trans[0], torch.zeros(3)]).unsqueeze(0)
+    m = MotionMetrics()
+    m.update(masks, rot, tr, pc1, flow, labels)
+    out = m.compute()
+    angle1 = math.degrees(math.sqrt(0.1**2 + 0.2**2))
+    assert out["RotErr"] == pytest.approx(angle1 / 2, rel=1e-4)
+    assert out["TransErr"] == pytest.approx(trans[1].norm().item() / 2, rel=1e-4)
+    expected_epe = flow[0, 20:].norm(dim=-1).sum().item() / 40
+    assert out["MotionEPE3D"] == pytest.approx(expected_epe, rel=1e-5)
+
+
+def test_bad_motion_input():
+    with pytest.raises(ValueError, match="rot / trans"):
+        MotionMetrics().update(torch.rand(1, 5, 2), torch.rand(1, 3, 3, 3), torch.rand(1, 2, 3),
+                               torch.rand(1, 5, 3), torch.rand(1, 5, 3),
+                               torch.zeros(1, 5, dtype=torch.long))
