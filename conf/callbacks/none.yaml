@@ -1,0 +1,1 @@
+# no callbacks (eval.py)

@@ -1,0 +1,30 @@
+# The paper's full unsupervised model: EPN backbone with point-level invariant segmentation
+# head and part-level equivariant motion head, trained with the flow memory, the online flow
+# update (alpha) and the motion-head consensus (tau).
+defaults:
+  - net: epn
+  - loss: unsupervised
+  - _self_
+
+# weight of the OLD flow in the online update (1: past flow only, 0: current estimate only)
+alpha: 0.9
+# consensus temperature beta = exp(-tau ||R p + t - p'||); null disables consensus
+tau: 1.0
+
+module:
+  _target_: multibody.training.MultibodyModule
+  net: ${model.net}
+  loss: ${model.loss}
+  optimizer:
+    _target_: torch.optim.Adam
+    _partial_: true
+    lr: 2.0e-4
+  scheduler:
+    _target_: multibody.training.schedules.sample_step_decay
+    _partial_: true
+    batch_size: ${dataset.datamodule.batch_size}
+    every_samples: 200000
+    gamma: 0.7
+    min_lr: 1.0e-5
+  flow_threshold: ${dataset.scale.flow_threshold}
+  ignore_npoint_thresh: ${dataset.scale.ignore_npoint_thresh}

@@ -1,0 +1,25 @@
+# Entry config of train.py: `python train.py dataset=ogc_drsv model=ours_unsup`.
+defaults:
+  - _self_
+  - dataset: articulated
+  - model: ours_unsup
+  - flow_source: precomputed
+  - callbacks: default
+  - logger: csv
+  - trainer: cpu
+  - paths: default
+  - extras: default
+  - hydra: default
+  - experiment: null
+  - hparams_search: null
+
+task_name: train
+tags: [dev]
+seed: 10
+# train, then test the best checkpoint on the test split
+train: true
+test: true
+# resume from this checkpoint (a path, or "last" for <output_dir>/checkpoints/last.ckpt)
+ckpt_path: null
+# the metric that checkpointing, early stopping and sweeps optimise
+optimized_metric: val/AP

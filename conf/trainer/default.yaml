@@ -1,0 +1,13 @@
+_target_: lightning.pytorch.trainer.Trainer
+default_root_dir: ${paths.output_dir}
+min_epochs: 1
+max_epochs: 40
+accelerator: cpu
+devices: 1
+check_val_every_n_epoch: 1
+log_every_n_steps: 10
+deterministic: false
+gradient_clip_val: 1.0
+# lets train.py stop by wall-clock ("DD:HH:MM:SS"), e.g. for the 15-minute demo budget
+max_time: null
+num_sanity_val_steps: 0

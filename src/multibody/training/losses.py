@@ -1,0 +1,246 @@
+"""Training losses: OGC's dynamic and smoothness losses, the motion-head loss, the supervised loss.
+
+Shapes: points (B, N, 3), masks (B, N, S) soft (sum to 1 over S), part motions
+rot (B, S, 3, 3) / trans (B, S, 3) mapping frame 1 onto frame 2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from scipy.optimize import linear_sum_assignment
+from torch import nn
+
+from multibody.geometry.kabsch import weighted_kabsch
+from multibody.geometry.rotations import apply_rigid
+from multibody.geometry.sampling import knn
+from multibody.geometry.so3 import icosahedral_group, nearest_anchor
+
+
+def dynamic_loss(
+    points: torch.Tensor,
+    target: torch.Tensor,
+    masks: torch.Tensor,
+    rot: torch.Tensor,
+    trans: torch.Tensor,
+    beta: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """l_seg = 1/(N S) sum_i sum_s || beta_is M_is (p'_i - T_s p_i) || (the paper's eq. 8).
+
+    points, target: (B, N, 3) with target = p + flow; masks, beta: (B, N, S); rot, trans: the
+    Kabsch motions (treated as constants, as OGC and the authors do), so only masks get gradient.
+    """
+    with torch.no_grad():
+        residual = (target.unsqueeze(1) - apply_rigid(points, rot, trans)).norm(dim=-1)
+    weight = masks.transpose(1, 2)
+    if beta is not None:
+        weight = weight * beta.transpose(1, 2)
+    return (weight * residual).mean()
+
+
+def neighbour_smoothness(
+    points: torch.Tensor, masks: torch.Tensor, k: int, radius: float
+) -> torch.Tensor:
+    """Mean L1 distance between each point's mask and those of its k nearest neighbours.
+
+    Neighbours farther than ``radius`` are replaced by the point itself (no penalty), as in
+    OGC's kNN and ball-query smoothness terms. points: (B, N, 3), masks: (B, N, S).
+    """
+    k = min(k, points.shape[1] - 1)
+    dist, idx = knn(points, points, k + 1)
+    dist, idx = dist[..., 1:], idx[..., 1:]
+    self_idx = torch.arange(points.shape[1], device=points.device).view(1, -1, 1)
+    idx = torch.where(dist <= radius, idx, self_idx)
+    neighbours = torch.gather(
+        masks.unsqueeze(1).expand(-1, idx.shape[1], -1, -1),
+        2,
+        idx.unsqueeze(-1).expand(-1, -1, -1, masks.shape[-1]),
+    )
+    return (neighbours - masks.unsqueeze(2)).abs().sum(-1).mean()
+
+
+@dataclass
+class SmoothnessConfig:
+    """OGC's smoothness loss: a kNN term and a ball term, each (k, radius, weight)."""
+
+    knn: int = 8
+    knn_radius: float = 0.1
+    knn_weight: float = 3.0
+    ball: int = 16
+    ball_radius: float = 0.2
+    ball_weight: float = 1.0
+
+    def __call__(self, points: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
+        return self.knn_weight * neighbour_smoothness(
+            points, masks, self.knn, self.knn_radius
+        ) + self.ball_weight * neighbour_smoothness(points, masks, self.ball, self.ball_radius)
+
+
+def part_mass(masks: torch.Tensor) -> torch.Tensor:
+    """Fraction of the points in each slot: masks (B, N, S) -> (B, S)."""
+    return masks.mean(dim=1)
+
+
+def motion_loss(
+    rot_pred: torch.Tensor,
+    trans_pred: torch.Tensor,
+    rot_target: torch.Tensor,
+    points: torch.Tensor,
+    target: torch.Tensor,
+    masks: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Motion-head loss terms (rotation, translation), weighted by each part's mass.
+
+    Rotation: squared Frobenius distance to the (detached) Kabsch rotation, as the authors.
+    Translation: the mask-weighted mean distance || R p + t - p' || over each part's points
+    (the "part-level distance" of the paper). masks are used as constants.
+    """
+    masks = masks.detach()
+    mass = part_mass(masks)
+    weight = mass / mass.sum(dim=1, keepdim=True).clamp_min(1e-8)
+    rot_term = ((rot_pred - rot_target.detach()) ** 2).sum(dim=(-1, -2))
+    dist = (apply_rigid(points, rot_pred, trans_pred) - target.unsqueeze(1)).norm(dim=-1)
+    part_dist = (dist * masks.transpose(1, 2)).sum(-1) / masks.sum(1).clamp_min(1e-8)
+    return (weight * rot_term).sum(1).mean(), (weight * part_dist).sum(1).mean()
+
+
+def rotation_classification_loss(rot_logits: torch.Tensor, rot_target: torch.Tensor,
+                                 masks: torch.Tensor) -> torch.Tensor:
+    """Cross-entropy of the motion head's logits over the 60 candidate rotations against the
+    group element nearest to the target rotation, weighted by part mass.
+
+    rot_logits: (B, S, A); rot_target: (B, S, 3, 3). Zero when A != 60 (non-equivariant net).
+    """
+    if rot_logits.shape[-1] != len(icosahedral_group()):
+        return rot_logits.new_zeros(())
+    labels = nearest_anchor(rot_target.detach())
+    ce = F.cross_entropy(rot_logits.flatten(0, 1), labels.flatten(), reduction="none")
+    mass = part_mass(masks.detach()).flatten()
+    return (ce * mass).sum() / mass.sum().clamp_min(1e-8)
+
+
+class UnsupervisedLoss(nn.Module):
+    """The paper's unsupervised objective (Section 3.4).
+
+    total = seg_weight * l_seg(beta) + smooth_weight * smoothness(masks1, masks2)
+            + rot_weight * l_rot + trans_weight * l_trans + rot_ce_weight * l_ce
+    """
+
+    def __init__(
+        self,
+        seg_weight: float = 10.0,
+        smooth_weight: float = 0.1,
+        smooth: SmoothnessConfig | None = None,
+        rot_weight: float = 1.0,
+        trans_weight: float = 1.0,
+        rot_ce_weight: float = 0.1,
+    ) -> None:
+        super().__init__()
+        self.seg_weight = seg_weight
+        self.smooth_weight = smooth_weight
+        self.smooth = smooth or SmoothnessConfig()
+        self.rot_weight = rot_weight
+        self.trans_weight = trans_weight
+        self.rot_ce_weight = rot_ce_weight
+
+    def forward(
+        self,
+        batch: dict,
+        out: dict[str, torch.Tensor],
+        flow: torch.Tensor,
+        kabsch: tuple[torch.Tensor, torch.Tensor],
+        beta: torch.Tensor | None,
+    ) -> dict[str, torch.Tensor]:
+        """Loss terms for one batch; ``flow`` (B, N, 3) is the current flow-memory estimate."""
+        pc1, pc2 = batch["pc1"], batch["pc2"]
+        target = pc1 + flow
+        rot_k, trans_k = kabsch
+        seg = dynamic_loss(pc1, target, out["masks1"], rot_k, trans_k, beta)
+        smooth = 0.5 * (self.smooth(pc1, out["masks1"]) + self.smooth(pc2, out["masks2"]))
+        rot, trans = motion_loss(out["rot"], out["trans"], rot_k, pc1, target, out["masks1"])
+        ce = rotation_classification_loss(out["rot_logits"], rot_k, out["masks1"])
+        total = (
+            self.seg_weight * seg
+            + self.smooth_weight * smooth
+            + self.rot_weight * rot
+            + self.trans_weight * trans
+            + self.rot_ce_weight * ce
+        )
+        return {"loss": total, "seg": seg, "smooth": smooth, "rot": rot, "trans": trans, "rot_ce": ce}
+
+
+def match_slots_to_labels(masks: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+    """Hungarian assignment of slots to ground-truth instances by soft IoU.
+
+    masks: (B, N, S); labels: (B, N) int. Returns per point the slot index its instance is
+    assigned to, (B, N) long. Instances beyond S share the slot of their best soft IoU.
+    """
+    targets = []
+    for m, lab in zip(masks.detach(), labels, strict=True):
+        ids, inverse = torch.unique(lab, return_inverse=True)
+        onehot = F.one_hot(inverse, len(ids)).to(m.dtype)  # (N, K)
+        inter = onehot.T @ m  # (K, S)
+        union = onehot.sum(0)[:, None] + m.sum(0)[None, :] - inter
+        iou = (inter / union.clamp_min(1e-8)).cpu().numpy()
+        rows, cols = linear_sum_assignment(-iou)
+        slot_of = np.argmax(iou, axis=1)
+        slot_of[rows] = cols
+        targets.append(torch.as_tensor(slot_of, device=lab.device)[inverse])
+    return torch.stack(targets)
+
+
+class SupervisedLoss(nn.Module):
+    """``ours_sup``: masks supervised by ground-truth instances, motions by GT transforms.
+
+    Slots are Hungarian-matched to GT instances; masks get cross-entropy + dice, the motion head
+    the same rotation/translation/classification terms with Kabsch motions of the GT flow.
+    """
+
+    def __init__(
+        self,
+        ce_weight: float = 1.0,
+        dice_weight: float = 1.0,
+        rot_weight: float = 1.0,
+        trans_weight: float = 1.0,
+        rot_ce_weight: float = 0.1,
+    ) -> None:
+        super().__init__()
+        self.ce_weight = ce_weight
+        self.dice_weight = dice_weight
+        self.rot_weight = rot_weight
+        self.trans_weight = trans_weight
+        self.rot_ce_weight = rot_ce_weight
+
+    def mask_terms(self, masks: torch.Tensor, labels: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        target = match_slots_to_labels(masks, labels)
+        onehot = F.one_hot(target, masks.shape[-1]).to(masks.dtype)
+        ce = -(onehot * masks.clamp_min(1e-8).log()).sum(-1).mean()
+        inter = (onehot * masks).sum(1)
+        denom = onehot.sum(1) + masks.sum(1)
+        present = onehot.sum(1) > 0
+        dice = 1 - (2 * inter + 1) / (denom + 1)
+        return ce, (dice * present).sum() / present.sum().clamp_min(1)
+
+    def forward(self, batch: dict, out: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        pc1 = batch["pc1"]
+        target = pc1 + batch["flow"]
+        ce1, dice1 = self.mask_terms(out["masks1"], batch["segm1"])
+        ce2, dice2 = self.mask_terms(out["masks2"], batch["segm2"])
+        ce, dice = 0.5 * (ce1 + ce2), 0.5 * (dice1 + dice2)
+        gt_slots = F.one_hot(
+            match_slots_to_labels(out["masks1"], batch["segm1"]), out["masks1"].shape[-1]
+        ).to(pc1.dtype)
+        rot_k, _ = weighted_kabsch(pc1, target, gt_slots.transpose(1, 2))
+        rot, trans = motion_loss(out["rot"], out["trans"], rot_k, pc1, target, gt_slots)
+        rot_ce = rotation_classification_loss(out["rot_logits"], rot_k, gt_slots)
+        total = (
+            self.ce_weight * ce
+            + self.dice_weight * dice
+            + self.rot_weight * rot
+            + self.trans_weight * trans
+            + self.rot_ce_weight * rot_ce
+        )
+        return {"loss": total, "ce": ce, "dice": dice, "rot": rot, "trans": trans, "rot_ce": rot_ce}

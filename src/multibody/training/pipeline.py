@@ -1,0 +1,140 @@
+"""What train.py and eval.py run: instantiate everything from the Hydra config, fit and test,
+write ``metrics.json`` into the run's output directory and print the result table."""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+from rich.console import Console
+from rich.table import Table
+
+log = logging.getLogger(__name__)
+
+#: metrics.json keys in the column order of the paper's tables
+TABLE_KEYS = ("AP", "PQ", "F1", "Pre", "Rec", "mIoU", "RI", "EPE3D")
+
+
+def choice(group: str) -> str:
+    """The option picked for a config group in this run (e.g. ``model`` -> ``ours_unsup``)."""
+    from hydra.core.hydra_config import HydraConfig
+
+    if not HydraConfig.initialized():
+        return ""
+    return str(HydraConfig.get().runtime.choices.get(group, ""))
+
+
+def instantiate_group(cfg: DictConfig | None) -> list[Any]:
+    """Instantiate every ``_target_`` node of a config group (callbacks, loggers)."""
+    if not cfg:
+        return []
+    return [instantiate(node) for node in cfg.values() if isinstance(node, DictConfig)
+            and "_target_" in node]
+
+
+def prepare(cfg: DictConfig) -> None:
+    """Seed everything and set the CPU thread count before anything is built."""
+    if cfg.get("seed") is not None:
+        L.seed_everything(cfg.seed, workers=True)
+    threads = cfg.get("extras", {}).get("num_threads")
+    if threads:
+        torch.set_num_threads(int(threads))
+    if cfg.get("extras", {}).get("print_config"):
+        log.info("config:\n%s", OmegaConf.to_yaml(cfg, resolve=False))
+
+
+def write_metrics(results: dict[str, float], output_dir: str | Path) -> Path:
+    """Write the flat ``metrics.json`` (fractions in [0, 1] except EPE3D in scene units)."""
+    path = Path(output_dir) / "metrics.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(results, indent=2, sort_keys=True))
+    os.replace(tmp, path)
+    return path
+
+
+def print_table(results: dict[str, float], title: str) -> None:
+    """Print AP ... EPE3D in the layout of the paper's tables (percentages)."""
+    table = Table(title=title)
+    for key in TABLE_KEYS:
+        table.add_column(key, justify="right")
+    table.add_row(
+        *[
+            "-" if key not in results
+            else f"{results[key]:.4f}" if key == "EPE3D"
+            else f"{100 * results[key]:.1f}"
+            for key in TABLE_KEYS
+        ]
+    )
+    Console().print(table)
+
+
+def _resolve_ckpt(ckpt_path: str | None, output_dir: str) -> str | None:
+    if ckpt_path == "last":
+        path = Path(output_dir) / "checkpoints" / "last.ckpt"
+        return str(path) if path.is_file() else None
+    if ckpt_path is not None and not Path(ckpt_path).is_file():
+        raise FileNotFoundError(f"ckpt_path={ckpt_path} does not exist")
+    return ckpt_path
+
+
+def build(cfg: DictConfig) -> tuple[L.LightningDataModule, L.LightningModule, L.Trainer]:
+    """The datamodule, model and trainer of a run, each from its config group."""
+    datamodule = instantiate(cfg.dataset.datamodule)
+    model = instantiate(cfg.model.module)
+    model.run_config = OmegaConf.to_container(cfg, resolve=True)
+    trainer = instantiate(
+        cfg.trainer,
+        callbacks=instantiate_group(cfg.get("callbacks")),
+        logger=instantiate_group(cfg.get("logger")) or False,
+    )
+    return datamodule, model, trainer
+
+
+def run_train(cfg: DictConfig) -> dict[str, float]:
+    """Fit (``cfg.train``), then test the best checkpoint (``cfg.test``); returns test metrics."""
+    prepare(cfg)
+    datamodule, model, trainer = build(cfg)
+    output_dir = cfg.paths.output_dir
+    start = time.perf_counter()
+    if cfg.get("train", True):
+        trainer.fit(model, datamodule=datamodule, ckpt_path=_resolve_ckpt(cfg.ckpt_path, output_dir))
+    fit_seconds = time.perf_counter() - start
+    results: dict[str, float] = {}
+    if cfg.get("test", True):
+        best = getattr(trainer.checkpoint_callback, "best_model_path", "") or None
+        trainer.test(model, datamodule=datamodule, ckpt_path=best, weights_only=False)
+        results = dict(model.test_results)
+        results["train_seconds"] = fit_seconds
+        write_metrics(results, output_dir)
+        print_table(results, f"test: {choice('model')} on {choice('dataset')}")
+    metric = cfg.get("optimized_metric")
+    if metric and metric in trainer.callback_metrics:
+        results.setdefault(metric, float(trainer.callback_metrics[metric]))
+    return results
+
+
+def run_eval(cfg: DictConfig) -> dict[str, float]:
+    """Test a checkpoint (``ckpt_path``) or a training-free baseline on the test split."""
+    prepare(cfg)
+    datamodule, model, trainer = build(cfg)
+    has_params = any(p.requires_grad for p in model.parameters())
+    if has_params and cfg.ckpt_path is None:
+        raise ValueError(
+            f"model {choice('model')} has trainable weights: pass ckpt_path=PATH "
+            "(a checkpoint written by train.py)"
+        )
+    trainer.test(model, datamodule=datamodule, ckpt_path=_resolve_ckpt(cfg.ckpt_path, "."),
+                 weights_only=False)
+    results = dict(model.test_results)
+    write_metrics(results, cfg.paths.output_dir)
+    print_table(results, f"eval: {choice('model')} on {choice('dataset')}")
+    return results
