@@ -113,7 +113,11 @@ class OnlineFlowUpdate(L.Callback):
         return alpha * flow + (1 - alpha) * rigid_flow(points, masks, rot, trans, hard=hard)
 
     def on_train_batch_end(
-        self, trainer: L.Trainer, pl_module: L.LightningModule, outputs: Any, batch: Any,
+        self,
+        trainer: L.Trainer,
+        pl_module: L.LightningModule,
+        outputs: Any,
+        batch: Any,
         batch_idx: int,
     ) -> None:
         memory = _memory_of(pl_module)

@@ -107,8 +107,9 @@ def motion_loss(
     return (weight * rot_term).sum(1).mean(), (weight * part_dist).sum(1).mean()
 
 
-def rotation_classification_loss(rot_logits: torch.Tensor, rot_target: torch.Tensor,
-                                 masks: torch.Tensor) -> torch.Tensor:
+def rotation_classification_loss(
+    rot_logits: torch.Tensor, rot_target: torch.Tensor, masks: torch.Tensor
+) -> torch.Tensor:
     """Cross-entropy of the motion head's logits over the 60 candidate rotations against the
     group element nearest to the target rotation, weighted by part mass.
 
@@ -169,7 +170,14 @@ class UnsupervisedLoss(nn.Module):
             + self.trans_weight * trans
             + self.rot_ce_weight * ce
         )
-        return {"loss": total, "seg": seg, "smooth": smooth, "rot": rot, "trans": trans, "rot_ce": ce}
+        return {
+            "loss": total,
+            "seg": seg,
+            "smooth": smooth,
+            "rot": rot,
+            "trans": trans,
+            "rot_ce": ce,
+        }
 
 
 def match_slots_to_labels(masks: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:

@@ -17,7 +17,10 @@ from multibody.training.losses import SupervisedLoss, UnsupervisedLoss
 
 
 def rigid_flow(
-    points: torch.Tensor, masks: torch.Tensor, rot: torch.Tensor, trans: torch.Tensor,
+    points: torch.Tensor,
+    masks: torch.Tensor,
+    rot: torch.Tensor,
+    trans: torch.Tensor,
     hard: bool = False,
 ) -> torch.Tensor:
     """Flow implied by part masks and motions: sum_s m_is (R_s p_i + t_s) - p_i.
@@ -143,8 +146,11 @@ class MultibodyModule(L.LightningModule):
             metric = self.metrics[f"{split}_{kind}"]
             results.update({k: float(v) for k, v in metric.compute().items()})
             metric.reset()
-        self.log_dict({f"{split}/{k}": v for k, v in results.items()}, prog_bar=split == "val",
-                      sync_dist=False)
+        self.log_dict(
+            {f"{split}/{k}": v for k, v in results.items()},
+            prog_bar=split == "val",
+            sync_dist=False,
+        )
         return results
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
@@ -165,4 +171,7 @@ class MultibodyModule(L.LightningModule):
         if self.scheduler_factory is None:
             return optimizer
         scheduler = self.scheduler_factory(optimizer=optimizer)
-        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}
+        return {
+            "optimizer": optimizer,
+            "lr_scheduler": {"scheduler": scheduler, "interval": "step"},
+        }

@@ -36,8 +36,11 @@ def instantiate_group(cfg: DictConfig | None) -> list[Any]:
     """Instantiate every ``_target_`` node of a config group (callbacks, loggers)."""
     if not cfg:
         return []
-    return [instantiate(node) for node in cfg.values() if isinstance(node, DictConfig)
-            and "_target_" in node]
+    return [
+        instantiate(node)
+        for node in cfg.values()
+        if isinstance(node, DictConfig) and "_target_" in node
+    ]
 
 
 def prepare(cfg: DictConfig) -> None:
@@ -68,8 +71,10 @@ def print_table(results: dict[str, float], title: str) -> None:
         table.add_column(key, justify="right")
     table.add_row(
         *[
-            "-" if key not in results
-            else f"{results[key]:.4f}" if key == "EPE3D"
+            "-"
+            if key not in results
+            else f"{results[key]:.4f}"
+            if key == "EPE3D"
             else f"{100 * results[key]:.1f}"
             for key in TABLE_KEYS
         ]
@@ -106,7 +111,9 @@ def run_train(cfg: DictConfig) -> dict[str, float]:
     output_dir = cfg.paths.output_dir
     start = time.perf_counter()
     if cfg.get("train", True):
-        trainer.fit(model, datamodule=datamodule, ckpt_path=_resolve_ckpt(cfg.ckpt_path, output_dir))
+        trainer.fit(
+            model, datamodule=datamodule, ckpt_path=_resolve_ckpt(cfg.ckpt_path, output_dir)
+        )
     fit_seconds = time.perf_counter() - start
     results: dict[str, float] = {}
     if cfg.get("test", True):
@@ -132,8 +139,12 @@ def run_eval(cfg: DictConfig) -> dict[str, float]:
             f"model {choice('model')} has trainable weights: pass ckpt_path=PATH "
             "(a checkpoint written by train.py)"
         )
-    trainer.test(model, datamodule=datamodule, ckpt_path=_resolve_ckpt(cfg.ckpt_path, "."),
-                 weights_only=False)
+    trainer.test(
+        model,
+        datamodule=datamodule,
+        ckpt_path=_resolve_ckpt(cfg.ckpt_path, "."),
+        weights_only=False,
+    )
     results = dict(model.test_results)
     write_metrics(results, cfg.paths.output_dir)
     print_table(results, f"eval: {choice('model')} on {choice('dataset')}")

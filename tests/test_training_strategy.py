@@ -1,0 +1,157 @@
+"""Unit tests of the training strategy: losses, flow update rule, consensus, schedule."""
+
+import math
+
+import pytest
+import torch
+
+from multibody.geometry.rotations import axis_angle_to_matrix
+from multibody.training.callbacks import ConsensusReweighting, OnlineFlowUpdate
+from multibody.training.losses import (
+    SmoothnessConfig,
+    UnsupervisedLoss,
+    dynamic_loss,
+    match_slots_to_labels,
+    neighbour_smoothness,
+)
+from multibody.training.module import rigid_flow
+from multibody.training.schedules import sample_step_decay
+
+
+def two_part_scene():
+    """8 points, two parts: part 0 translates by +x, part 1 rotates 90 deg about z."""
+    pts = torch.tensor(
+        [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [5, 0, 0], [6, 0, 0], [5, 1, 1], [6, 1, 1]],
+        dtype=torch.float32,
+    ).unsqueeze(0)
+    rot = torch.stack([torch.eye(3), axis_angle_to_matrix(torch.tensor([0, 0, math.pi / 2]))])
+    trans = torch.tensor([[1.0, 0, 0], [0, 0, 0]])
+    masks = torch.zeros(1, 8, 2)
+    masks[0, :4, 0] = 1
+    masks[0, 4:, 1] = 1
+    return pts, masks, rot.unsqueeze(0), trans.unsqueeze(0)
+
+
+def test_rigid_flow_moves_each_point_with_its_part():
+    pts, masks, rot, trans = two_part_scene()
+    flow = rigid_flow(pts, masks, rot, trans)
+    assert torch.allclose(flow[0, :4], torch.tensor([1.0, 0, 0]).expand(4, 3))
+    expected = pts[0, 4:] @ rot[0, 1].T - pts[0, 4:]
+    assert torch.allclose(flow[0, 4:], expected, atol=1e-6)
+
+
+def test_online_update_formula_on_hand_built_case():
+    pts, masks, rot, trans = two_part_scene()
+    old = torch.full_like(pts, 0.5)
+    rigid = rigid_flow(pts, masks, rot, trans)
+    for alpha in (0.0, 0.3, 0.9, 1.0):
+        new = OnlineFlowUpdate.updated_flow(old, pts, masks, rot, trans, alpha, hard=True)
+        assert torch.allclose(new, alpha * old + (1 - alpha) * rigid, atol=1e-6)
+    # alpha = 0.5 by hand for the first point: 0.5 * 0.5 + 0.5 * 1.0 in x, 0.25 elsewhere
+    new = OnlineFlowUpdate.updated_flow(old, pts, masks, rot, trans, 0.5, hard=True)
+    assert torch.allclose(new[0, 0], torch.tensor([0.75, 0.25, 0.25]))
+
+
+def test_hard_assignment_uses_argmax_part():
+    pts, masks, rot, trans = two_part_scene()
+    soft = 0.8 * masks + 0.2 * masks.flip(-1)
+    hard = rigid_flow(pts, soft, rot, trans, hard=True)
+    assert torch.allclose(hard, rigid_flow(pts, masks, rot, trans), atol=1e-6)
+    assert not torch.allclose(rigid_flow(pts, soft, rot, trans), hard, atol=1e-3)
+
+
+@pytest.mark.parametrize("bad", [-0.1, 1.5])
+def test_alpha_out_of_range_is_rejected(bad):
+    with pytest.raises(ValueError, match="model.alpha"):
+        OnlineFlowUpdate(alpha=bad)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0])
+def test_tau_out_of_range_is_rejected(bad):
+    with pytest.raises(ValueError, match="model.tau"):
+        ConsensusReweighting(tau=bad)
+
+
+def test_dynamic_loss_zero_for_exact_motion_and_positive_for_wrong_masks():
+    pts, masks, rot, trans = two_part_scene()
+    target = pts + rigid_flow(pts, masks, rot, trans)
+    assert dynamic_loss(pts, target, masks, rot, trans).item() == pytest.approx(0.0, abs=1e-6)
+    assert dynamic_loss(pts, target, masks.flip(-1), rot, trans).item() > 0.1
+
+
+def test_consensus_weights_change_the_loss():
+    """A test that fails if beta is ignored: down-weighting the disagreeing points lowers l_seg."""
+    pts, masks, rot, trans = two_part_scene()
+    target = pts + rigid_flow(pts, masks, rot, trans)
+    target[0, 0] += torch.tensor([2.0, 0, 0])  # a flow outlier
+    consensus = ConsensusReweighting(tau=2.0, warmup_epochs=0)
+    consensus.active = True
+    beta = consensus(pts, target, rot, trans)
+    assert beta.shape == (1, 8, 2)
+    assert beta[0, 0, 0] < 0.05 and beta[0, 1, 0] == pytest.approx(1.0, abs=1e-5)
+    plain = dynamic_loss(pts, target, masks, rot, trans)
+    weighted = dynamic_loss(pts, target, masks, rot, trans, beta)
+    assert weighted < 0.2 * plain
+    # the full loss module passes beta through as well
+    loss = UnsupervisedLoss(smooth=SmoothnessConfig(knn=2, ball=2))
+    out = {
+        "masks1": masks,
+        "masks2": masks,
+        "rot": rot,
+        "trans": trans,
+        "rot_logits": torch.zeros(1, 2, 60),
+    }
+    batch = {"pc1": pts, "pc2": target}
+    flow = target - pts
+    with_beta = loss(batch, out, flow, (rot, trans), beta)["seg"]
+    without = loss(batch, out, flow, (rot, trans), None)["seg"]
+    assert with_beta < without
+
+
+def test_consensus_inactive_during_warmup():
+    consensus = ConsensusReweighting(tau=1.0, warmup_epochs=2)
+
+    class FakeTrainer:
+        current_epoch = 1
+
+    consensus.on_train_epoch_start(FakeTrainer(), None)
+    pts, masks, rot, trans = two_part_scene()
+    assert consensus(pts, pts, rot, trans) is None
+    FakeTrainer.current_epoch = 2
+    consensus.on_train_epoch_start(FakeTrainer(), None)
+    assert consensus(pts, pts, rot, trans) is not None
+
+
+def test_smoothness_zero_for_constant_masks_and_penalises_salt_noise():
+    torch.manual_seed(0)
+    pts = torch.rand(1, 64, 3)
+    masks = torch.zeros(1, 64, 3)
+    masks[..., 0] = 1
+    assert neighbour_smoothness(pts, masks, 8, 1.0).item() == 0.0
+    noisy = masks.clone()
+    noisy[0, ::2] = torch.tensor([0.0, 1.0, 0.0])
+    assert neighbour_smoothness(pts, noisy, 8, 1.0).item() > 0.5
+    # neighbours beyond the radius are ignored
+    assert neighbour_smoothness(pts, noisy, 8, 1e-6).item() == 0.0
+
+
+def test_hungarian_slot_matching():
+    labels = torch.tensor([[3, 3, 7, 7, 7, 9]])
+    masks = torch.zeros(1, 6, 4)
+    masks[0, :2, 2] = 1
+    masks[0, 2:5, 0] = 1
+    masks[0, 5, 3] = 1
+    assert match_slots_to_labels(masks, labels).tolist() == [[2, 2, 0, 0, 0, 3]]
+
+
+def test_sample_step_decay_schedule():
+    opt = torch.optim.Adam([torch.nn.Parameter(torch.zeros(1))], lr=1e-3)
+    sched = sample_step_decay(opt, batch_size=10, every_samples=100, gamma=0.5, min_lr=2e-4)
+    lrs = []
+    for _ in range(40):
+        lrs.append(opt.param_groups[0]["lr"])
+        opt.step()
+        sched.step()
+    assert lrs[0] == pytest.approx(1e-3)
+    assert lrs[10] == pytest.approx(5e-4)
+    assert lrs[39] == pytest.approx(2e-4)  # floored
