@@ -121,6 +121,7 @@ def test_degenerate_parts_have_finite_gradients(rng):
     (r_est.sum() + (r_est * torch.randn(r_est.shape, generator=rng)).sum() + t_est.sum()).backward()
     for g in (src.grad, dst.grad, weights.grad):
         assert torch.isfinite(g).all()
+    assert torch.equal(weights.grad[:, 0], torch.zeros(4, 6))  # empty parts: no gradient
 
 
 def test_gradcheck_generic(rng):

@@ -55,7 +55,10 @@ def weighted_kabsch(
     cov = weighted_dst.transpose(-1, -2) @ (src - c_src[..., None, :])  # (B, S, 3, 3)
     eye = torch.eye(3, dtype=cov.dtype)
     rot = project_to_so3(cov + eps * eye, eps=eps)
-    # An empty part has no motion to speak of: identity, and no gradient into its weights.
-    rot = torch.where(w_sum[..., None] > eps, rot, eye)
     trans = c_dst - (rot @ c_src[..., None])[..., 0]
+    # An empty part has no motion to speak of: identity, and no (1 / eps) gradient into its
+    # weights.
+    nonempty = w_sum > eps  # (B, S, 1)
+    rot = torch.where(nonempty[..., None], rot, eye)
+    trans = torch.where(nonempty, trans, 0.0)
     return rot.to(dtype), trans.to(dtype)
