@@ -1,0 +1,703 @@
+"""Procedural SAPIEN-like articulated objects, written in the MultiBodySync layout.
+
+``generate(out, scenes, seed)`` writes ``<out>/mbs-sapien/`` exactly as
+:mod:`multibody.data.sapien` reads it (``meta.json``, ``data/%06d.npz``) plus a simulated
+imperfect unsupervised flow estimate in OGC's ``flow_preds`` layout (all six ``view_sel``
+pairs) and ``categories.json`` (scene id -> category, not part of the published layout).
+
+Each scene is one object of 2 to 6 rigid parts joined by revolute and prismatic joints, built
+from trimesh primitives with randomised proportions, normalised to a bounding-box diagonal of
+``object_size`` (about unit size, like MBS). Per frame: joint states drawn within their
+limits (consecutive frames differ by at least ``min_motion`` of each joint's range), a fresh
+camera looking at the object from a random direction and distance, and points sampled afresh
+on the surface (no correspondence between frames). World and camera frames are y-up; the
+camera looks along its -z axis (OpenGL convention), so ``up_axis`` = 1.
+
+Splits use disjoint categories, as in SAPIEN:
+
+- train: cabinet_drawers, cabinet_doors, laptop, lamp, faucet, box_with_lid, oven, robot_arm
+- val: refrigerator, scissors
+- test: microwave, eyeglasses
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from multibody.data.flow_preds import DEFAULT_VIEW_SEL, write_scene_flows, write_view_sel
+from multibody.data.meshes import (
+    PartSampler,
+    axis_angle,
+    box,
+    cone,
+    cylinder,
+    open_box,
+    ring,
+    segment,
+    transform_points,
+    translation,
+)
+from multibody.data.sapien import part_flow
+
+__all__ = [
+    "CATEGORIES",
+    "SPLIT_CATEGORIES",
+    "ArticulatedObject",
+    "CameraRig",
+    "FlowNoise",
+    "Joint",
+    "build_object",
+    "forward_kinematics",
+    "generate",
+    "noisy_flow",
+    "normalise",
+    "render",
+    "sample_cameras",
+    "sample_joint_states",
+    "split_counts",
+    "write_rigid_scene",
+    "write_scene",
+]
+
+
+@dataclass(frozen=True)
+class Joint:
+    """Joint moving a child part relative to ``parent`` (expressed in the parent's frame at rest).
+
+    ``kind`` revolute: rotation by the state (radians) about ``axis`` through ``pivot``;
+    prismatic: translation by the state along ``axis``. ``limits`` = (lower, upper).
+    """
+
+    parent: int
+    kind: str
+    axis: tuple[float, float, float]
+    limits: tuple[float, float]
+    pivot: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def transform(self, state: float) -> np.ndarray:
+        if self.kind == "revolute":
+            return axis_angle(np.asarray(self.axis), state, np.asarray(self.pivot))
+        if self.kind == "prismatic":
+            axis = np.asarray(self.axis, dtype=float)
+            return translation(state * axis / np.linalg.norm(axis))
+        raise ValueError(f"joint kind must be revolute or prismatic, got {self.kind!r}")
+
+
+@dataclass
+class ArticulatedObject:
+    """Part meshes in the rest pose (part 0 = base) and ``joints[i]`` moving part ``i + 1``."""
+
+    category: str
+    meshes: list[trimesh.Trimesh]
+    joints: list[Joint]
+
+
+@dataclass(frozen=True)
+class CameraRig:
+    """Random look-at cameras: a per-scene azimuth, then per frame an azimuth within
+    ``azimuth_spread_deg`` of it, an elevation and a distance drawn from the ranges."""
+
+    distance: tuple[float, float] = (1.75, 2.25)
+    elevation_deg: tuple[float, float] = (10.0, 45.0)
+    azimuth_spread_deg: float = 45.0
+
+
+@dataclass(frozen=True)
+class FlowNoise:
+    """Errors of the simulated unsupervised flow estimator (added to the ground-truth flow).
+
+    Spatially smooth error: random vectors at ``control_points`` random points, blended with
+    Gaussian weights of ``bandwidth``; their scale is ``smooth_sigma`` plus ``smooth_relative``
+    times the RMS ground-truth flow of the pair (large motions are estimated worse). Plus
+    per-point Gaussian jitter and a fraction of gross outliers.
+    """
+
+    control_points: int = 8
+    bandwidth: float = 0.3
+    smooth_sigma: float = 0.02
+    smooth_relative: float = 0.15
+    jitter_sigma: float = 0.005
+    outlier_fraction: float = 0.05
+    outlier_sigma: float = 0.15
+
+
+# ----------------------------------------------------------------------------- categories
+# World frame: y up, the object's front faces +z. Sizes are arbitrary units (normalised later).
+
+
+def _u(rng: np.random.Generator, low: float, high: float) -> float:
+    return float(rng.uniform(low, high))
+
+
+def _drawer(width: float, height: float, depth: float, wall: float, y: float, front_z: float):
+    front = box((width, height, wall), (0.0, y, front_z - wall / 2))
+    tray = open_box(
+        (width * 0.94, height * 0.8, depth - wall),
+        (0.0, y, front_z - wall - (depth - wall) / 2),
+        wall / 2,
+        "+y",
+    )
+    return trimesh.util.concatenate([front, tray])
+
+
+def _door(
+    width: float,
+    height: float,
+    wall: float,
+    hinge_x: float,
+    y: float,
+    front_z: float,
+    side: str,
+    limit: float,
+) -> tuple[trimesh.Trimesh, Joint]:
+    """A door hinged about a vertical edge at ``hinge_x``; ``side`` = which edge (left/right).
+
+    The hinge axis sign makes positive states swing the door outwards (+z).
+    """
+    sign = 1.0 if side == "left" else -1.0
+    mesh = box((width, height, wall), (hinge_x + sign * width / 2, y, front_z + wall / 2))
+    handle = box(
+        (wall, height * 0.25, wall * 1.5), (hinge_x + sign * width * 0.85, y, front_z + wall * 1.75)
+    )
+    joint = Joint(0, "revolute", (0.0, -sign, 0.0), (0.0, limit), (hinge_x, y, front_z))
+    return trimesh.util.concatenate([mesh, handle]), joint
+
+
+def cabinet_drawers(rng: np.random.Generator) -> ArticulatedObject:
+    w, h, d, t = _u(rng, 0.6, 1.2), _u(rng, 0.5, 1.4), _u(rng, 0.4, 0.7), _u(rng, 0.02, 0.04)
+    meshes, joints = [open_box((w, h, d), (0, h / 2, 0), t, "+z")], []
+    n = int(rng.integers(1, 4))
+    slot = (h - 2 * t) / n
+    for i in range(n):
+        meshes.append(_drawer(w - 2 * t, slot * 0.92, d - t, t, t + slot * (i + 0.5), d / 2))
+        joints.append(Joint(0, "prismatic", (0, 0, 1), (0.0, _u(rng, 0.5, 0.8) * d)))
+    return ArticulatedObject("cabinet_drawers", meshes, joints)
+
+
+def cabinet_doors(rng: np.random.Generator) -> ArticulatedObject:
+    w, h, d, t = _u(rng, 0.5, 1.2), _u(rng, 0.5, 1.4), _u(rng, 0.4, 0.7), _u(rng, 0.02, 0.04)
+    meshes, joints = [open_box((w, h, d), (0, h / 2, 0), t, "+z")], []
+    sides = ["left", "right"] if rng.random() < 0.5 else [str(rng.choice(["left", "right"]))]
+    width = w / len(sides)
+    for side in sides:
+        hinge = -w / 2 if side == "left" else w / 2
+        mesh, joint = _door(width, h, t, hinge, h / 2, d / 2, side, _u(rng, 1.2, 1.9))
+        meshes.append(mesh)
+        joints.append(joint)
+    return ArticulatedObject("cabinet_doors", meshes, joints)
+
+
+def refrigerator(rng: np.random.Generator) -> ArticulatedObject:
+    w, h, d, t = _u(rng, 0.6, 0.9), _u(rng, 1.4, 2.0), _u(rng, 0.6, 0.8), _u(rng, 0.03, 0.05)
+    body = [open_box((w, h, d), (0, h / 2, 0), t, "+z")]
+    meshes, joints = [], []
+    layout = int(rng.integers(0, 3))  # 0: one door, 1: two stacked doors, 2: two doors + drawer
+    bottom = _u(rng, 0.18, 0.25) * h if layout == 2 else 0.0
+    if layout == 2:
+        meshes.append(_drawer(w - 2 * t, bottom * 0.92, d - t, t, bottom / 2, d / 2))
+        joints.append(Joint(0, "prismatic", (0, 0, 1), (0.0, _u(rng, 0.4, 0.7) * d)))
+    splits = [bottom, h] if layout == 0 else [bottom, bottom + _u(rng, 0.55, 0.7) * (h - bottom), h]
+    side = str(rng.choice(["left", "right"]))
+    hinge = -w / 2 if side == "left" else w / 2
+    for lo, hi in zip(splits[:-1], splits[1:], strict=True):
+        if lo > 0:
+            body.append(box((w, t, d), (0, lo + t / 2, 0)))  # shelf between compartments
+        mesh, joint = _door(w, hi - lo, t, hinge, (lo + hi) / 2, d / 2, side, _u(rng, 1.2, 1.9))
+        meshes.append(mesh)
+        joints.append(joint)
+    return ArticulatedObject("refrigerator", [trimesh.util.concatenate(body)] + meshes, joints)
+
+
+def laptop(rng: np.random.Generator) -> ArticulatedObject:
+    w, t = _u(rng, 0.6, 1.0), _u(rng, 0.02, 0.05)
+    d = w * _u(rng, 0.6, 0.75)
+    base = box((w, t, d), (0, t / 2, 0))
+    screen = box((w, t * 0.7, d), (0, t * 1.35, 0))
+    # Hinge at the back edge; about -x a positive state lifts the front edge of the screen.
+    joint = Joint(0, "revolute", (-1, 0, 0), (_u(rng, 0.2, 0.6), _u(rng, 1.8, 2.3)), (0, t, -d / 2))
+    return ArticulatedObject("laptop", [base, screen], [joint])
+
+
+def lamp(rng: np.random.Generator) -> ArticulatedObject:
+    r, hb, rod = _u(rng, 0.15, 0.3), _u(rng, 0.03, 0.08), _u(rng, 0.015, 0.03)
+    meshes = [cylinder(r, hb, (0, hb / 2, 0))]
+    joints: list[Joint] = []
+    angle = _u(rng, 0, np.pi)
+    axis = (float(np.cos(angle)), 0.0, float(np.sin(angle)))  # all links bend in one plane
+    y = hb
+    for i in range(int(rng.integers(2, 4))):
+        length = _u(rng, 0.3, 0.6)
+        meshes.append(segment(np.array([0, y, 0]), np.array([0, y + length, 0]), rod))
+        limit = 0.8 if i == 0 else 1.5
+        joints.append(Joint(i, "revolute", axis, (-limit, limit), (0, y, 0)))
+        y += length
+    head = trimesh.util.concatenate(
+        [
+            cone(_u(rng, 0.08, 0.15), _u(rng, 0.1, 0.2), (0, y, 0), 1),
+            cylinder(rod * 1.5, rod * 3, (0, y, 0), 0),
+        ]
+    )
+    meshes.append(head)
+    joints.append(Joint(len(meshes) - 2, "revolute", axis, (-1.2, 1.2), (0, y, 0)))
+    return ArticulatedObject("lamp", meshes, joints)
+
+
+def faucet(rng: np.random.Generator) -> ArticulatedObject:
+    r, hb, rod = _u(rng, 0.08, 0.14), _u(rng, 0.05, 0.1), _u(rng, 0.02, 0.035)
+    height, reach = _u(rng, 0.3, 0.6), _u(rng, 0.25, 0.5)
+    top = np.array([0, hb + height, 0])
+    spout = trimesh.util.concatenate(
+        [
+            segment(np.array([0, hb, 0]), top, rod),
+            segment(top, top + [0, 0, reach], rod),
+            segment(top + [0, 0, reach], top + [0, -0.08, reach], rod * 0.8),
+        ]
+    )
+    meshes = [cylinder(r, hb, (0, hb / 2, 0)), spout]
+    joints = [Joint(0, "revolute", (0, 1, 0), (-1.0, 1.0))]
+    sides = [-1.0, 1.0] if rng.random() < 0.5 else [float(rng.choice([-1.0, 1.0]))]
+    for s in sides:
+        hub = np.array([s * (r + 0.03), hb * 0.6, 0])
+        lever = trimesh.util.concatenate(
+            [
+                cylinder(0.025, 0.06, tuple(hub), 0),
+                segment(hub, hub + [s * 0.02, _u(rng, 0.1, 0.16), -0.05], 0.012),
+            ]
+        )
+        meshes.append(lever)
+        joints.append(Joint(0, "revolute", (1, 0, 0), (-0.5, 0.7), tuple(hub)))
+    return ArticulatedObject("faucet", meshes, joints)
+
+
+def box_with_lid(rng: np.random.Generator) -> ArticulatedObject:
+    w, h, d, t = _u(rng, 0.4, 1.0), _u(rng, 0.2, 0.6), _u(rng, 0.3, 0.8), _u(rng, 0.015, 0.03)
+    meshes = [open_box((w, h, d), (0, h / 2, 0), t, "+y")]
+    if rng.random() < 0.5:
+        meshes.append(box((w, t, d), (0, h + t / 2, 0)))
+        joints = [Joint(0, "revolute", (-1, 0, 0), (0.0, _u(rng, 1.5, 2.2)), (0, h, -d / 2))]
+    else:  # two flaps hinged at the left and right edges
+        joints = []
+        for s in (-1.0, 1.0):
+            meshes.append(box((w / 2, t, d), (s * w / 4, h + t / 2, 0)))
+            joints.append(
+                Joint(0, "revolute", (0, 0, -s), (0.0, _u(rng, 1.5, 2.5)), (s * w / 2, h, 0))
+            )
+    return ArticulatedObject("box_with_lid", meshes, joints)
+
+
+def oven(rng: np.random.Generator) -> ArticulatedObject:
+    w, h, d, t = _u(rng, 0.5, 0.8), _u(rng, 0.5, 0.9), _u(rng, 0.5, 0.7), _u(rng, 0.02, 0.04)
+    cavity = h * _u(rng, 0.7, 0.8)
+    panel = h - cavity
+    body = trimesh.util.concatenate(
+        [
+            open_box((w, cavity, d), (0, cavity / 2, 0), t, "+z"),
+            box((w, panel, d), (0, cavity + panel / 2, 0)),
+        ]
+    )
+    door = trimesh.util.concatenate(
+        [
+            box((w, cavity, t), (0, cavity / 2, d / 2 + t / 2)),
+            segment(
+                np.array([-w * 0.35, cavity * 0.85, d / 2 + 3 * t]),
+                np.array([w * 0.35, cavity * 0.85, d / 2 + 3 * t]),
+                t / 2,
+            ),
+        ]
+    )
+    # Bottom hinge: about +x a positive state tips the top of the door outwards.
+    meshes = [body, door]
+    joints = [Joint(0, "revolute", (1, 0, 0), (0.0, _u(rng, 1.2, 1.57)), (0, 0, d / 2))]
+    knobs = int(rng.integers(0, 4))
+    for x in np.linspace(-w / 3, w / 3, knobs):
+        center = (float(x), cavity + panel / 2, d / 2 + 0.02)
+        knob = trimesh.util.concatenate(
+            [
+                cylinder(panel * 0.25, 0.04, center, 2),
+                box(
+                    (panel * 0.08, panel * 0.4, 0.03), (float(x), cavity + panel / 2, d / 2 + 0.05)
+                ),
+            ]
+        )
+        meshes.append(knob)
+        joints.append(Joint(0, "revolute", (0, 0, 1), (0.0, _u(rng, 2.0, 4.5)), center))
+    return ArticulatedObject("oven", meshes, joints)
+
+
+def microwave(rng: np.random.Generator) -> ArticulatedObject:
+    w, h, d, t = _u(rng, 0.5, 0.7), _u(rng, 0.3, 0.45), _u(rng, 0.35, 0.5), _u(rng, 0.015, 0.03)
+    panel = w * _u(rng, 0.2, 0.3)
+    cavity = w - panel
+    body = trimesh.util.concatenate(
+        [
+            open_box((cavity, h, d), (-panel / 2, h / 2, 0), t, "+z"),
+            box((panel, h, d), (cavity / 2, h / 2, 0)),
+        ]
+    )
+    door, joint = _door(cavity, h, t, -w / 2, h / 2, d / 2, "left", _u(rng, 1.2, 1.9))
+    plate_r = min(cavity, d) * _u(rng, 0.3, 0.4)
+    plate = cylinder(plate_r, 0.02, (-panel / 2, t + 0.01, 0), 1, sections=24)
+    meshes = [body, door, plate]
+    joints = [joint, Joint(0, "revolute", (0, 1, 0), (0.0, 2 * np.pi), (-panel / 2, t, 0))]
+    if rng.random() < 0.5:
+        center = (cavity / 2, h * 0.7, d / 2 + 0.02)
+        meshes.append(
+            trimesh.util.concatenate(
+                [
+                    cylinder(panel * 0.25, 0.04, center, 2),
+                    box((panel * 0.08, panel * 0.4, 0.03), (cavity / 2, h * 0.7, d / 2 + 0.05)),
+                ]
+            )
+        )
+        joints.append(Joint(0, "revolute", (0, 0, 1), (0.0, 4.0), center))
+    return ArticulatedObject("microwave", meshes, joints)
+
+
+def robot_arm(rng: np.random.Generator) -> ArticulatedObject:
+    r, hb, rod = _u(rng, 0.1, 0.18), _u(rng, 0.05, 0.12), _u(rng, 0.025, 0.045)
+    ht = _u(rng, 0.05, 0.1)
+    meshes = [cylinder(r, hb, (0, hb / 2, 0)), cylinder(r * 0.8, ht, (0, hb + ht / 2, 0))]
+    meshes[1] = trimesh.util.concatenate([meshes[1], box((r, ht, r * 0.3), (r * 0.5, hb + ht, 0))])
+    joints = [Joint(0, "revolute", (0, 1, 0), (-np.pi, np.pi))]
+    y = hb + ht
+    for i in range(int(rng.integers(2, 5))):
+        length = _u(rng, 0.25, 0.45)
+        start, end = np.array([0, y, 0]), np.array([0, y + length, 0])
+        meshes.append(
+            trimesh.util.concatenate(
+                [segment(start, end, rod), cylinder(rod * 1.6, rod * 3, tuple(start), 0)]
+            )
+        )
+        joints.append(Joint(i + 1, "revolute", (1, 0, 0), (-1.3, 1.3), tuple(start)))
+        y += length
+        rod *= 0.8
+    return ArticulatedObject("robot_arm", meshes, joints)
+
+
+def scissors(rng: np.random.Generator) -> ArticulatedObject:
+    blade, offset = _u(rng, 0.35, 0.6), _u(rng, 0.12, 0.2)
+    width, t = _u(rng, 0.03, 0.06), _u(rng, 0.01, 0.02)
+    major = _u(rng, 0.05, 0.08)
+    halves = []
+    for level, side in ((0.5, 1.0), (1.5, -1.0)):  # lying flat, stacked in y, mirrored in z
+        y = level * t
+        grip = np.array([-offset, y, side * major])
+        halves.append(
+            trimesh.util.concatenate(
+                [
+                    box((blade, t, width), (blade / 2, y, 0)),
+                    segment(np.array([0, y, 0]), grip, t * 0.6),
+                    ring(major, t * 0.6, (-offset - major, y, side * major), 1),
+                ]
+            )
+        )
+    joint = Joint(0, "revolute", (0, 1, 0), (0.0, _u(rng, 0.5, 0.9)))
+    return ArticulatedObject("scissors", halves, [joint])
+
+
+def eyeglasses(rng: np.random.Generator) -> ArticulatedObject:
+    lens, wire, bridge = _u(rng, 0.12, 0.2), _u(rng, 0.01, 0.02), _u(rng, 0.05, 0.12)
+    temple = _u(rng, 0.4, 0.6)
+    cx = lens + bridge / 2
+    front = trimesh.util.concatenate(
+        [
+            ring(lens, wire, (-cx, 0, 0), 2),
+            ring(lens, wire, (cx, 0, 0), 2),
+            segment(np.array([-bridge / 2, 0, 0]), np.array([bridge / 2, 0, 0]), wire),
+        ]
+    )
+    meshes, joints = [front], []
+    for s in (-1.0, 1.0):
+        hinge = np.array([s * (cx + lens), 0, 0])
+        tip = hinge + [0, 0, -temple]
+        meshes.append(
+            trimesh.util.concatenate(
+                [segment(hinge, tip, wire), segment(tip, tip + [0, -0.08, -0.05], wire)]
+            )
+        )
+        # About s*y a positive state folds the temple inwards (towards the other side).
+        joints.append(Joint(0, "revolute", (0, s, 0), (0.0, _u(rng, 1.3, 1.6)), tuple(hinge)))
+    return ArticulatedObject("eyeglasses", meshes, joints)
+
+
+CATEGORIES: dict[str, Callable[[np.random.Generator], ArticulatedObject]] = {
+    f.__name__: f
+    for f in (
+        cabinet_drawers,
+        cabinet_doors,
+        laptop,
+        lamp,
+        faucet,
+        box_with_lid,
+        oven,
+        robot_arm,
+        refrigerator,
+        scissors,
+        microwave,
+        eyeglasses,
+    )
+}
+SPLIT_CATEGORIES: dict[str, tuple[str, ...]] = {
+    "train": (
+        "cabinet_drawers",
+        "cabinet_doors",
+        "laptop",
+        "lamp",
+        "faucet",
+        "box_with_lid",
+        "oven",
+        "robot_arm",
+    ),
+    "val": ("refrigerator", "scissors"),
+    "test": ("microwave", "eyeglasses"),
+}
+
+
+def build_object(category: str, rng: np.random.Generator) -> ArticulatedObject:
+    """A random instance of ``category`` (one of :data:`CATEGORIES`)."""
+    if category not in CATEGORIES:
+        raise ValueError(f"unknown category {category!r}; choose one of {sorted(CATEGORIES)}")
+    return CATEGORIES[category](rng)
+
+
+# ----------------------------------------------------------------------------- kinematics
+
+
+def sample_joint_states(
+    limits: np.ndarray,
+    frames: int,
+    min_motion: float,
+    rng: np.random.Generator,
+    candidates: int = 64,
+) -> np.ndarray:
+    """Joint states (F, J) within ``limits`` (J, 2), consecutive frames moving every joint by
+    at least ``min_motion`` of its range (best of ``candidates`` draws where none does)."""
+    lo, hi = limits[:, 0], limits[:, 1]
+    unit = rng.random((candidates, frames, len(limits)))
+    step = np.abs(np.diff(unit, axis=1)).min(axis=1)  # (C, J) smallest step of each draw
+    ok = step >= min_motion
+    pick = np.where(ok.any(axis=0), ok.argmax(axis=0), step.argmax(axis=0))  # (J,)
+    chosen = unit[pick, :, np.arange(len(limits))].T  # (F, J)
+    return lo + chosen * (hi - lo)
+
+
+def forward_kinematics(obj: ArticulatedObject, states: np.ndarray) -> np.ndarray:
+    """Part poses (F, P, 4, 4) (rest pose -> world) for joint ``states`` (F, P - 1).
+
+    Parents precede their children, so one pass over the parts composes the chain.
+    """
+    frames = states.shape[0]
+    poses = np.tile(np.eye(4), (frames, len(obj.meshes), 1, 1))
+    for child, joint in enumerate(obj.joints, start=1):
+        local = np.stack([joint.transform(float(s)) for s in states[:, child - 1]])
+        poses[:, child] = poses[:, joint.parent] @ local
+    return poses
+
+
+def normalise(
+    meshes: list[trimesh.Trimesh], poses: np.ndarray, size: float
+) -> tuple[list[trimesh.Trimesh], np.ndarray]:
+    """Centre the frame-0 object at the world origin and scale its bounding-box diagonal to
+    ``size``. Scaling the part-local meshes by s and mapping pose translations t -> s t + c
+    keeps the poses rigid. meshes: P, poses (F, P, 4, 4)."""
+    world = np.concatenate(
+        [transform_points(poses[0, i], np.asarray(m.vertices)) for i, m in enumerate(meshes)]
+    )
+    low, high = world.min(axis=0), world.max(axis=0)
+    scale = size / np.linalg.norm(high - low)
+    scaled = [m.copy().apply_scale(scale) for m in meshes]
+    poses = poses.copy()
+    poses[..., :3, 3] = scale * poses[..., :3, 3] - scale * (low + high) / 2
+    return scaled, poses
+
+
+def sample_cameras(frames: int, rig: CameraRig, rng: np.random.Generator) -> np.ndarray:
+    """Camera-to-world (F, 4, 4) look-at cameras aimed at the origin (y up, looking along -z)."""
+    spread = np.deg2rad(rig.azimuth_spread_deg)
+    azimuth = rng.uniform(0, 2 * np.pi) + rng.uniform(-spread, spread, frames)
+    elevation = np.deg2rad(rng.uniform(*rig.elevation_deg, frames))
+    distance = rng.uniform(*rig.distance, frames)
+    back = np.stack(
+        [
+            np.cos(elevation) * np.sin(azimuth),
+            np.sin(elevation),
+            np.cos(elevation) * np.cos(azimuth),
+        ],
+        axis=1,
+    )  # (F, 3) camera z axis: from the object towards the camera
+    right = np.cross([0.0, 1.0, 0.0], back)
+    right /= np.linalg.norm(right, axis=1, keepdims=True)
+    up = np.cross(back, right)
+    cams = np.tile(np.eye(4), (frames, 1, 1))
+    cams[:, :3, 0], cams[:, :3, 1], cams[:, :3, 2] = right, up, back
+    cams[:, :3, 3] = distance[:, None] * back
+    return cams
+
+
+def render(
+    sampler: PartSampler,
+    poses: np.ndarray,
+    cams: np.ndarray,
+    num_points: int,
+    min_per_part: int,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fresh surface samples per frame in that frame's camera frame.
+
+    poses (F, P, 4, 4), cams (F, 4, 4) -> pc (F, N, 3) float32, segm (F, N) int64 in 1..P.
+    """
+    pcs, segms = [], []
+    for f in range(len(cams)):
+        local, part = sampler.sample(num_points, min_per_part, rng)
+        to_camera = np.linalg.inv(cams[f]) @ poses[f]  # (P, 4, 4)
+        pcs.append(transform_points(to_camera[part], local))
+        segms.append(part + 1)
+    return np.stack(pcs).astype(np.float32), np.stack(segms).astype(np.int64)
+
+
+def noisy_flow(
+    points: np.ndarray, gt_flow: np.ndarray, noise: FlowNoise, rng: np.random.Generator
+) -> np.ndarray:
+    """Simulated flow estimate (N, 3) = ``gt_flow`` (N, 3) + the errors of ``noise``."""
+    n = len(points)
+    control = points[rng.choice(n, size=min(noise.control_points, n), replace=False)]
+    scale = noise.smooth_sigma + noise.smooth_relative * np.sqrt((gt_flow**2).sum(1).mean())
+    vectors = rng.normal(0.0, scale, (len(control), 3))
+    sq_dist = ((points[:, None, :] - control[None]) ** 2).sum(-1)  # (N, C)
+    logits = -sq_dist / (2 * noise.bandwidth**2)
+    weights = np.exp(logits - logits.max(axis=1, keepdims=True))  # partition of unity
+    weights /= weights.sum(axis=1, keepdims=True)
+    flow = gt_flow + weights @ vectors + rng.normal(0.0, noise.jitter_sigma, (n, 3))
+    outliers = rng.random(n) < noise.outlier_fraction
+    return flow + outliers[:, None] * rng.normal(0.0, noise.outlier_sigma, (n, 3))
+
+
+# ----------------------------------------------------------------------------- writing
+
+
+def write_scene(
+    folder: Path,
+    scene_id: int,
+    pc: np.ndarray,
+    segm: np.ndarray,
+    cams: np.ndarray,
+    poses: np.ndarray,
+) -> Path:
+    """Write ``<folder>/data/%06d.npz`` with pc (F, N, 3), segm (F, N), trans {cam, 1..P}."""
+    trans: dict[object, np.ndarray] = {"cam": cams.astype(np.float64)}
+    trans.update({k + 1: poses[:, k].astype(np.float64) for k in range(poses.shape[1])})
+    holder = np.empty((), dtype=object)  # the published 0-d object array holding the dict
+    holder[()] = trans
+    path = Path(folder) / "data" / (f"{scene_id:06d}.npz")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, pc=pc.astype(np.float32), segm=segm.astype(np.int64), trans=holder)
+    return path
+
+
+def write_rigid_scene(
+    folder: Path,
+    scene_id: int,
+    meshes: list[trimesh.Trimesh],
+    poses: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    num_points: int,
+    min_points_per_part: int,
+    object_size: float,
+    camera: CameraRig,
+    noise: FlowNoise,
+    flow_method: str,
+) -> Path:
+    """Normalise, view, sample and write one scene plus its simulated flow estimate.
+
+    meshes: P part meshes (part-local frames); poses (F, P, 4, 4) part-local -> world.
+    """
+    meshes, poses = normalise(meshes, poses, object_size)
+    cams = sample_cameras(len(poses), camera, rng)
+    pc, segm = render(PartSampler(meshes), poses, cams, num_points, min_points_per_part, rng)
+    path = write_scene(folder, scene_id, pc, segm, cams, poses)
+    flows = [
+        noisy_flow(
+            pc[a],
+            part_flow(pc[a].astype(np.float64), segm[a], cams[a], cams[b], poses[a], poses[b]),
+            noise,
+            rng,
+        )
+        for a, b in DEFAULT_VIEW_SEL
+    ]
+    write_scene_flows(folder, flow_method, f"{scene_id:06d}", np.stack(flows))
+    return path
+
+
+def split_counts(scenes: int, fractions: tuple[float, float, float]) -> dict[str, int]:
+    """Scenes per split: val and test get at least one scene each once there are enough."""
+    if len(fractions) != 3 or min(fractions) < 0 or sum(fractions) <= 0:
+        raise ValueError(f"split_fractions must be three non-negative numbers, got {fractions}")
+    total = sum(fractions)
+    test = max(1, round(scenes * fractions[2] / total)) if scenes >= 2 and fractions[2] else 0
+    val = max(1, round(scenes * fractions[1] / total)) if scenes >= 3 and fractions[1] else 0
+    return {"train": scenes - val - test, "val": val, "test": test}
+
+
+def generate(
+    out: Path,
+    scenes: int,
+    seed: int,
+    *,
+    subset: str = "mbs-sapien",
+    frames: int = 4,
+    num_points: int = 512,
+    min_points_per_part: int = 16,
+    object_size: float = 1.0,
+    min_motion: float = 0.15,
+    split_fractions: tuple[float, float, float] = (0.7, 0.1, 0.2),
+    camera: CameraRig = CameraRig(),
+    noise: FlowNoise = FlowNoise(),
+    flow_method: str = "flowstep3d",
+) -> None:
+    """Write ``scenes`` articulated objects under ``<out>/<subset>/`` (see module docstring).
+
+    Scene ids run 0..scenes-1 (train, then val, then test); within a split the categories
+    take turns. Scene ``i`` draws from ``default_rng([seed, i])``, so output is deterministic.
+    """
+    if scenes < 1:
+        raise ValueError(f"scenes must be >= 1, got {scenes}")
+    if frames < 4:
+        raise ValueError(f"frames must be >= 4 (the pairs use frames 0..3), got {frames}")
+    folder = Path(out) / subset
+    meta: dict[str, list[int]] = {}
+    categories: dict[str, str] = {}
+    scene_id = 0
+    for split, count in split_counts(scenes, split_fractions).items():
+        meta[split] = []
+        names = SPLIT_CATEGORIES[split]
+        for j in range(count):
+            rng = np.random.default_rng([seed, scene_id])
+            obj = build_object(names[j % len(names)], rng)
+            limits = np.array([joint.limits for joint in obj.joints], dtype=float)
+            states = sample_joint_states(limits, frames, min_motion, rng)
+            write_rigid_scene(
+                folder,
+                scene_id,
+                obj.meshes,
+                forward_kinematics(obj, states),
+                rng,
+                num_points=num_points,
+                min_points_per_part=min_points_per_part,
+                object_size=object_size,
+                camera=camera,
+                noise=noise,
+                flow_method=flow_method,
+            )
+            meta[split].append(scene_id)
+            categories[f"{scene_id:06d}"] = obj.category
+            scene_id += 1
+    write_view_sel(folder, flow_method, DEFAULT_VIEW_SEL)
+    (folder / "meta.json").write_text(json.dumps(meta))
+    (folder / "categories.json").write_text(json.dumps(categories, indent=0))
