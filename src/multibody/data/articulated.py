@@ -47,6 +47,8 @@ from multibody.data.sapien import part_flow
 
 __all__ = [
     "CATEGORIES",
+    "DEFAULT_CAMERA",
+    "DEFAULT_NOISE",
     "SPLIT_CATEGORIES",
     "ArticulatedObject",
     "CameraRig",
@@ -125,6 +127,10 @@ class FlowNoise:
     jitter_sigma: float = 0.005
     outlier_fraction: float = 0.05
     outlier_sigma: float = 0.15
+
+
+DEFAULT_CAMERA = CameraRig()
+DEFAULT_NOISE = FlowNoise()
 
 
 # ----------------------------------------------------------------------------- categories
@@ -657,8 +663,8 @@ def generate(
     object_size: float = 1.0,
     min_motion: float = 0.15,
     split_fractions: tuple[float, float, float] = (0.7, 0.1, 0.2),
-    camera: CameraRig = CameraRig(),
-    noise: FlowNoise = FlowNoise(),
+    camera: CameraRig = DEFAULT_CAMERA,
+    noise: FlowNoise = DEFAULT_NOISE,
     flow_method: str = "flowstep3d",
 ) -> None:
     """Write ``scenes`` articulated objects under ``<out>/<subset>/`` (see module docstring).

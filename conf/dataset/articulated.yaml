@@ -1,0 +1,39 @@
+# Procedural SAPIEN-like articulated objects (multibody.data.articulated) in the MultiBodySync
+# layout, generated into <root>/mbs-sapien on first use and read by the SAPIEN loader.
+# Same scale as conf/dataset/sapien.yaml: the objects are normalised like SAPIEN/MBS.
+datamodule:
+  _target_: multibody.data.sapien.SapienDataModule
+  root: ${paths.data_dir}/articulated_small
+  subset: mbs-sapien
+  flow_method: flowstep3d
+  num_points: ${dataset.scale.num_points}
+  batch_size: 8
+  eval_batch_size: 8
+  num_workers: 0
+  seed: ${seed}
+  augmentation:
+    _target_: multibody.data.common.Augmentation
+    rotation: none
+    up_axis: ${dataset.scale.up_axis}
+    jitter: 0.0
+  # written on first use (multibody.data.generate) when root holds no mbs-sapien/meta.json
+  generate:
+    kind: articulated
+    scenes: 120
+    seed: 0
+
+# Plain values that model, loss and metric configs read as ${dataset.scale.X}.
+scale:
+  num_points: 512
+  radius: 0.2
+  num_slots: 8
+  # y is up in the camera frames (OGC augments SAPIEN about y; our generators use y-up cameras)
+  up_axis: 1
+  flow_threshold: 0.01
+  ignore_npoint_thresh: 0
+  smooth_knn: 8
+  smooth_knn_radius: 0.1
+  smooth_knn_weight: 3.0
+  smooth_ball: 16
+  smooth_ball_radius: 0.2
+  smooth_ball_weight: 1.0

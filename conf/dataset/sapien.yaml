@@ -1,0 +1,34 @@
+# SAPIEN articulated objects in the MultiBodySync release layout (data/README.md):
+# <root>/mbs-sapien/{meta.json,data/%06d.npz,flow_preds/}. Set subset: mbs-shapepart for the
+# ShapeNet-part release in the same layout.
+datamodule:
+  _target_: multibody.data.sapien.SapienDataModule
+  root: ${paths.data_dir}/sapien
+  subset: mbs-sapien
+  flow_method: flowstep3d
+  num_points: ${dataset.scale.num_points}
+  batch_size: 8
+  eval_batch_size: 8
+  num_workers: 0
+  seed: ${seed}
+  augmentation:
+    _target_: multibody.data.common.Augmentation
+    rotation: none
+    up_axis: ${dataset.scale.up_axis}
+    jitter: 0.0
+
+# Plain values that model, loss and metric configs read as ${dataset.scale.X}.
+scale:
+  num_points: 512
+  radius: 0.2
+  num_slots: 8
+  # y is up in the camera frames (OGC augments SAPIEN about y; our generators use y-up cameras)
+  up_axis: 1
+  flow_threshold: 0.01
+  ignore_npoint_thresh: 0
+  smooth_knn: 8
+  smooth_knn_radius: 0.1
+  smooth_knn_weight: 3.0
+  smooth_ball: 16
+  smooth_ball_radius: 0.2
+  smooth_ball_weight: 1.0
