@@ -51,6 +51,17 @@ LAYOUT_HINT = (
 )
 
 
+def transform_by_label(
+    points: np.ndarray, labels: np.ndarray, transforms: np.ndarray
+) -> np.ndarray:
+    """Move each point by the rigid transform of its label.
+
+    points: (N, 3), labels: (N,) in 0..K-1, transforms: (K, 4, 4) -> (N, 3) float64.
+    """
+    per_point = transforms[labels]
+    return np.einsum("nij,nj->ni", per_point[:, :3, :3], points) + per_point[:, :3, 3]
+
+
 def pose_flow(
     points: np.ndarray, labels: np.ndarray, pose_a: np.ndarray, pose_b: np.ndarray
 ) -> np.ndarray:
@@ -60,9 +71,7 @@ def pose_flow(
     """
     rel = pose_b @ np.linalg.inv(pose_a)  # (n, 4, 4) frame a -> frame b, per object
     rel = np.concatenate([np.eye(4)[None], rel], axis=0)  # row 0: static background
-    per_point = rel[labels]  # (N, 4, 4)
-    moved = np.einsum("nij,nj->ni", per_point[:, :3, :3], points) + per_point[:, :3, 3]
-    return (moved - points).astype(np.float32)
+    return (transform_by_label(points, labels, rel) - points).astype(np.float32)
 
 
 def read_split(path: Path) -> list[str]:

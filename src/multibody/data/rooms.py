@@ -299,6 +299,16 @@ def render_depth_points(
     return rays[hit, :3] + rays[hit, 3:] * t_hit[hit, None]
 
 
+def camera_eye(
+    target: tuple[float, float, float], distance: float, elevation_deg: float
+) -> np.ndarray:
+    """Position (3,) of a camera in front of the room (on +z) looking at ``target``."""
+    elev = np.deg2rad(elevation_deg)
+    return np.asarray(target, dtype=np.float64) + distance * np.array(
+        [0.0, np.sin(elev), np.cos(elev)]
+    )
+
+
 def sample_single_view(
     room: Room,
     frame: int,
@@ -321,9 +331,8 @@ def sample_single_view(
     Labels come from the nearest point of the frame's complete cloud, as in OGC-DRSV.
     Returns points (num_points, 3) float32 and labels (num_points,) int16.
     """
+    eye = camera_eye(target, camera_distance, camera_elevation_deg)
     center = np.asarray(target, dtype=np.float64)
-    elev = np.deg2rad(camera_elevation_deg)
-    eye = center + camera_distance * np.array([0.0, np.sin(elev), np.cos(elev)])
     seen = render_depth_points(room.world_meshes(frame), eye, center, fov_deg, width_px, height_px)
     seen = seen[downsample_indices(seen, num_points, rng)]
     _, nearest = cKDTree(complete_points).query(seen)
