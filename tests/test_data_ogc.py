@@ -35,7 +35,8 @@ def write_ogcdr(root: Path, seed: int = 0) -> Path:
             folder.mkdir(parents=True)
             for f in range(4):
                 np.save(folder / f"pc_{f:02d}.npy", rng.normal(size=(N, 3)).astype(np.float32))
-                np.save(folder / f"segm_{f:02d}.npy", rng.integers(1, N_OBJ + 1, N).astype(np.int16))
+                labels = rng.integers(1, N_OBJ + 1, N).astype(np.int16)
+                np.save(folder / f"segm_{f:02d}.npy", labels)
                 np.save(folder / f"pose_{f:02d}.npy", _poses(rng, N_OBJ))
         (data / f"{split}.lst").parent.mkdir(parents=True, exist_ok=True)
         (data / f"{split}.lst").write_text("\n".join(names))  # OGC writes no final newline
@@ -45,7 +46,8 @@ def write_ogcdr(root: Path, seed: int = 0) -> Path:
     (preds / "flowstep3d.json").write_text(json.dumps({"view_sel": view_sel}))
     for names in SCENES.values():
         for name in names:
-            np.save(preds / "flowstep3d" / f"{name}.npy", rng.normal(size=(6, N, 3)).astype(np.float32))
+            flows = rng.normal(size=(6, N, 3)).astype(np.float32)
+            np.save(preds / "flowstep3d" / f"{name}.npy", flows)
     return root
 
 
