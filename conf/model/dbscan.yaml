@@ -4,7 +4,7 @@ module:
   _target_: multibody.baselines.ClusteringModel
   baseline:
     _target_: multibody.baselines.DBSCANBaseline
-    eps: 12.0
+    eps: 20.0
     min_samples: 5
     flow_weight: 3.0
     # length parameters are in multiples of unit (the flow threshold: 1 cm SAPIEN/OGC-DR)

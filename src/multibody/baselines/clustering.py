@@ -28,7 +28,7 @@ class DBSCANBaseline(ClusteringBaseline):
     feature space; if every point is noise the cloud is one cluster.
     """
 
-    def __init__(self, eps: float = 12.0, min_samples: int = 5, flow_weight: float = 3.0,
+    def __init__(self, eps: float = 20.0, min_samples: int = 5, flow_weight: float = 3.0,
                  **kwargs) -> None:
         super().__init__(**kwargs)
         if eps <= 0 or min_samples < 1:
