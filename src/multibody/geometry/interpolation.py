@@ -25,6 +25,8 @@ def three_nn_interpolate(
     dist, idx = knn(dst_xyz, src_xyz, min(3, src_xyz.shape[1]))
     w = 1.0 / (dist + eps)
     w = w / w.sum(dim=-1, keepdim=True)
-    neigh = gather_points(src_feats, idx)  # (B, N, 3, *F)
-    w = w.view(*w.shape, *([1] * (src_feats.ndim - 2))).to(neigh.dtype)
-    return (neigh * w).sum(dim=2)
+    b, n, k = idx.shape
+    neigh = gather_points(src_feats.reshape(b, src_feats.shape[1], -1), idx)  # (B, N, k, F)
+    # the weighted sum as a batched (1, k) @ (k, F) matmul avoids a broadcast temporary
+    out = w.to(neigh.dtype).view(b, n, 1, k) @ neigh
+    return out.view(b, n, *src_feats.shape[2:])

@@ -1,0 +1,44 @@
+# Budget EPN (default): 60 anchors, <= 0.25M parameters and <= 0.92 GFLOPs per 512-point frame
+# pair (benchmarks/complexity.py; docs/benchmarks.md). Against the authors' stack
+# (epn_authors.yaml, ~22 GFLOP per frame) it uses one layer per level with widths 8/16/32,
+# a 13-point kernel closed under the group (origin + icosahedron vertices: one aggregation
+# matmul for all anchors), 24 neighbours and three strided levels (256/128/64 points).
+_target_: multibody.models.MultibodyNet
+backbone:
+  _target_: multibody.models.EPNBackbone
+  radius: ${dataset.scale.radius}
+  # radius is in units of the base radius; x sqrt(2) per halving keeps the expected
+  # neighbour count on a surface constant
+  layers:
+    - {channels: 8, stride: 2, radius: 1.0, neighbors: 24}
+    - {channels: 16, stride: 2, radius: 1.41421, neighbors: 24}
+    - {channels: 32, stride: 2, radius: 2.0, neighbors: 24}
+  num_anchors: 60
+  kernel_layout: ico13
+  kernel_ratio: 0.7
+  sigma_ratio: 0.5
+  intra_kernel: 12
+  negative_slope: 0.01
+  norm_eps: 1.0e-5
+  feature_levels: [-1]
+seg_head:
+  _target_: multibody.models.InvariantSegHead
+  level_dims: [8, 16, 32]
+  num_slots: ${dataset.scale.num_slots}
+  num_anchors: 60
+  invariance: point
+  embed_dim: 64
+  decoder_layers: 2
+  num_heads: 4
+  ffn_dim: 128
+  dropout: 0.0
+  temperature: 0.05
+motion_head:
+  _target_: multibody.models.EquivariantMotionHead
+  feat_dim: 32
+  num_anchors: 60
+  proj_dim: 32
+  pool: mean
+  init_temperature: 0.1
+  hidden_dim: 64
+  eps: 1.0e-6

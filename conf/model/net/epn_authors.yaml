@@ -1,0 +1,44 @@
+# The authors' EPN stack (EPN.md section 7: widths, strides, radii, neighbours, the 24-point
+# kpsphere kernel), for reference and cost comparison only: ~0.86M backbone parameters and
+# ~22 GFLOP per 512-point frame, far over the paper's budget. Still different from the
+# release: nearest-first ball query, no FPS origin skip, our heads.
+_target_: multibody.models.MultibodyNet
+backbone:
+  _target_: multibody.models.EPNBackbone
+  radius: ${dataset.scale.radius}
+  layers:
+    - {channels: 32, stride: 2, radius: 1.0, neighbors: 96}
+    - {channels: 32, stride: 1, radius: 1.41421, neighbors: 48}
+    - {channels: 64, stride: 1, radius: 1.41421, neighbors: 48}
+    - {channels: 64, stride: 2, radius: 2.0, neighbors: 96}
+    - {channels: 64, stride: 1, radius: 2.0, neighbors: 48}
+    - {channels: 128, stride: 1, radius: 2.0, neighbors: 48}
+  num_anchors: 60
+  kernel_layout: epn24
+  kernel_ratio: 0.7
+  sigma_ratio: 0.5
+  intra_kernel: 12
+  negative_slope: 0.01
+  norm_eps: 1.0e-5
+  feature_levels: [0, 1]
+seg_head:
+  _target_: multibody.models.InvariantSegHead
+  level_dims: [64, 128]
+  num_slots: ${dataset.scale.num_slots}
+  num_anchors: 60
+  invariance: point
+  embed_dim: 128
+  decoder_layers: 2
+  num_heads: 4
+  ffn_dim: 256
+  dropout: 0.0
+  temperature: 0.05
+motion_head:
+  _target_: multibody.models.EquivariantMotionHead
+  feat_dim: 192
+  num_anchors: 60
+  proj_dim: 128
+  pool: mean
+  init_temperature: 0.1
+  hidden_dim: 64
+  eps: 1.0e-6

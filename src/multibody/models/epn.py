@@ -1,0 +1,403 @@
+"""Equivariant point network (EPN, Chen et al. 2021) backbone on the 60 icosahedral anchors.
+
+Features live on (points, anchors, channels): ``(B, P, A, C)``. One layer (EPN's separable
+block, ``EPN.md`` sections 3-5) is
+
+    y    = LReLU(IN(inter(x)))      point conv, kernel points rotated by each anchor
+    y    = LReLU(IN(intra(y)))      group conv over a fixed set of anchor neighbours
+    out  = y + LReLU(IN(W x_c))     1x1 skip on the features of the centers
+
+with InstanceNorm over (P, A) (no affine), leaky ReLU. The inter conv weight of neighbour n,
+kernel point j and anchor a is ``relu(1 - |d_n - R_a k_j|^2 / sigma)`` (padded ball-query
+slots get 0); anchor a of the output only sees anchor a of the input (same anchor for
+feature and kernel), which together with the right-multiplication intra table makes the
+layer exactly equivariant: rotating the input by anchor g permutes the anchor axis by
+``pi_g(a) = idx(R_g^T R_a)``.
+
+Speed (the dense plan of ``EPN.md`` section 9, made cheaper):
+- Kernel weights depend only on (centers, radius), so they are computed once per level and
+  shared by the stride-1 layers there.
+- When the kernel point set is closed under the group (the ``ico13``/``ico33`` layouts:
+  origin plus icosahedron vertices / face centres), rotating the kernel by R_a only permutes
+  its points: ``R_a k_j = k_{perm[a, j]}``. The weights then need no anchor axis, and the
+  neighbour aggregation of all anchors and channels is a single matmul per center,
+  ``(K, nn) @ (nn, A*C)``, followed by a per-anchor permutation of the kernel axis. The
+  general path (EPN's own non-symmetric 24-point kernel) rotates the kernel explicitly.
+- The linear maps are ``(B*P*A, K*C) @ (K*C, C_out)`` matmuls.
+
+Deviations from the authors' code, on purpose: no FPS origin skip, nearest-first ball query
+with zero-weighted padding (``geometry.sampling.ball_query``), and no skip branch in the
+first layer (its input is constant ones, so IN would zero it and leave dead parameters).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import NamedTuple
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from multibody.geometry.interpolation import three_nn_interpolate
+from multibody.geometry.sampling import ball_query, farthest_point_sampling, gather_points
+from multibody.geometry.so3 import INTRA_KERNEL, cayley_table
+from multibody.models.common import BackboneOutput, anchors_for, instance_norm
+
+# EPN's kpsphere24.ply: the origin and 23 KPConv-style points on a near-unit sphere.
+_EPN24 = (
+    (0, 0, 0), (.6299, -.2149, -.7423), (-.3022, .7119, -.6461), (-.2966, -.9471, -.1752),
+    (.2247, .2260, .9405), (-.9917, .0428, .1434), (.5258, .7599, .4020),
+    (-.2035, -.0206, -.9718), (.3777, .4709, -.8007), (.0201, -.8949, .4631),
+    (.1504, .9692, -.1638), (-.6206, .2209, .7483), (-.7326, -.4753, -.4757),
+    (-.1841, .7913, .5883), (-.7168, -.5765, .3743), (.5800, -.4954, .6381),
+    (.0465, -.6561, -.7571), (.8635, .1413, .4999), (.5038, -.8428, -.1487),
+    (-.6553, .7446, .0504), (.9561, -.2905, -.0871), (-.8158, .2253, -.5471),
+    (-.2005, -.3558, .9158), (.8413, .4655, -.2484),
+)  # fmt: skip
+# Group orbits used as kernel shells: rotation angle (degrees) of the elements whose axes
+# (both signs) form the orbit. 72 -> 12 icosahedron vertices, 120 -> 20 face centres.
+_LAYOUT_AXES = {"ico13": (72,), "ico33": (72, 120), "epn24": ()}
+_MATCH_TOL = 1e-4
+
+
+def _rotation_axes(angle_deg: float) -> torch.Tensor:
+    """Unit axes (both signs) of the group elements with the given rotation angle. -> (M, 3)"""
+    group = anchors_for(60).double()
+    cos = (group.diagonal(dim1=1, dim2=2).sum(-1) - 1) / 2
+    sel = group[(torch.rad2deg(torch.arccos(cos.clamp(-1, 1))) - angle_deg).abs() < 1]
+    axes = torch.stack([sel[:, 2, 1] - sel[:, 1, 2], sel[:, 0, 2] - sel[:, 2, 0],
+                        sel[:, 1, 0] - sel[:, 0, 1]], dim=-1)  # fmt: skip
+    axes = axes / axes.norm(dim=-1, keepdim=True)
+    axes = torch.cat([axes, -axes])
+    keep = torch.cdist(axes, axes).triu(1).add(torch.tril(torch.ones(len(axes), len(axes)))).min(0)
+    return axes[keep.values > _MATCH_TOL]
+
+
+def kernel_points(layout: str) -> torch.Tensor:
+    """Unit-scale kernel points (outer shell at norm 1), the origin first.
+
+    layout: ``ico13`` (origin + 12 icosahedron vertices of the anchor group), ``ico33`` (+ its
+    20 face centres), ``epn24`` (EPN's kpsphere24, not closed under the group). -> (K, 3)
+    """
+    if layout not in _LAYOUT_AXES:
+        raise ValueError(f"kernel_layout must be one of {sorted(_LAYOUT_AXES)}, got {layout!r}")
+    if layout == "epn24":
+        pts = torch.tensor(_EPN24, dtype=torch.float64)
+        return (pts / pts.norm(dim=-1).max()).float()
+    shells = [torch.zeros(1, 3, dtype=torch.float64)]
+    shells += [_rotation_axes(angle) for angle in _LAYOUT_AXES[layout]]
+    return torch.cat(shells).float()
+
+
+def kernel_permutation(kernel: torch.Tensor, anchors: torch.Tensor) -> torch.Tensor | None:
+    """perm[a, j] with R_a k_j = k_perm[a, j] if the kernel set is closed under the anchors.
+
+    kernel: (K, 3), anchors: (A, 3, 3) -> (A, K) long, or None when some R_a k_j is no kernel point.
+    """
+    rotated = torch.einsum("aij,kj->aki", anchors.double(), kernel.double())
+    dist, perm = torch.cdist(rotated, kernel.double()[None].expand(len(anchors), -1, -1)).min(-1)
+    return perm if bool((dist < _MATCH_TOL).all()) else None
+
+
+def intra_kernel_indices(size: int) -> torch.Tensor:
+    """The ``size`` anchor neighbours of the intra conv: EPN's 12, the smallest rotations first.
+
+    -> (60, size) long, table[a, k] = idx(R_a S_k); right multiplication keeps equivariance.
+    """
+    if not 1 <= size <= len(INTRA_KERNEL):
+        raise ValueError(f"intra_kernel must be in [1, {len(INTRA_KERNEL)}], got {size}")
+    group = anchors_for(60)[list(INTRA_KERNEL)].double()
+    angle = torch.arccos(((group.diagonal(dim1=1, dim2=2).sum(-1) - 1) / 2).clamp(-1, 1))
+    order = torch.argsort(angle.round(decimals=4), stable=True)[:size]
+    return cayley_table()[:, torch.tensor(INTRA_KERNEL)[order]]
+
+
+class Neighbourhood(NamedTuple):
+    """Ball-query neighbours of a center set and their kernel weights.
+
+    idx: (B, P, nn) into the support points; weights: (B, P, K, nn) when the kernel is closed
+    under the anchors (shared by all anchors up to a permutation), else (B, P, A, K, nn).
+    """
+
+    idx: torch.Tensor
+    weights: torch.Tensor
+
+
+def neighbourhood(
+    centers: torch.Tensor,
+    support: torch.Tensor,
+    radius: float,
+    nsample: int,
+    kernel: torch.Tensor,
+    sigma: float,
+    rotated_kernel: torch.Tensor | None,
+) -> Neighbourhood:
+    """Kernel weights relu(1 - |d - k|^2 / sigma), zero for padded neighbours.
+
+    centers: (B, P, 3), support: (B, Q, 3), kernel: (K, 3) scaled; rotated_kernel: (A, K, 3)
+    scaled, or None to use the anchor-free weights of a group-closed kernel.
+    """
+    idx, valid = ball_query(centers, support, radius, nsample)
+    rel = gather_points(support, idx) - centers[:, :, None]  # (B, P, nn, 3)
+    pts = kernel if rotated_kernel is None else rotated_kernel.reshape(-1, 3)
+    pts = pts.to(rel)
+    # |d - k|^2 expanded so that the cross term is one matmul over all kernel points
+    sq = rel.square().sum(-1, keepdim=True) + pts.square().sum(-1) - 2 * rel @ pts.T
+    w = F.relu(1 - sq / sigma) * valid[..., None].to(rel)  # (B, P, nn, K or A*K)
+    b, p, nn_ = idx.shape
+    if rotated_kernel is None:
+        return Neighbourhood(idx, w.transpose(2, 3))
+    return Neighbourhood(idx, w.view(b, p, nn_, *rotated_kernel.shape[:2]).permute(0, 1, 3, 4, 2))
+
+
+def _xavier(fan_in: int, fan_out: int) -> nn.Parameter:
+    w = torch.empty(fan_in, fan_out)
+    nn.init.xavier_normal_(w, gain=math.sqrt(2.0))
+    return nn.Parameter(w)
+
+
+class SeparableLayer(nn.Module):
+    """One EPN separable layer: inter conv, intra conv, 1x1 skip (module docstring).
+
+    Weights are stored as ``(K * C_in, C_out)``, flattened kernel-point-major (k * C_in + c).
+    """
+
+    def __init__(
+        self,
+        in_channels: int,
+        out_channels: int,
+        kernel_size: int,
+        intra_idx: torch.Tensor | None,
+        kernel_perm: torch.Tensor | None,
+        skip: bool,
+        negative_slope: float,
+        norm_eps: float,
+    ) -> None:
+        super().__init__()
+        self.inter_weight = _xavier(kernel_size * in_channels, out_channels)
+        self.register_buffer("kernel_perm", kernel_perm, persistent=False)
+        self.register_buffer("intra_idx", intra_idx, persistent=False)
+        self.intra_weight = (
+            None if intra_idx is None else _xavier(intra_idx.shape[1] * out_channels, out_channels)
+        )
+        self.skip_weight = _xavier(in_channels, out_channels) if skip else None
+        self.negative_slope = negative_slope
+        self.norm_eps = norm_eps
+
+    def _act_norm(self, x: torch.Tensor) -> torch.Tensor:
+        return F.leaky_relu(instance_norm(x, self.norm_eps), self.negative_slope)
+
+    def inter(self, feats: torch.Tensor, nbhd: Neighbourhood) -> torch.Tensor:
+        """feats: (B, Q, A, C) at the support points -> (B, P, A, C_out) at the centers."""
+        b, _, a, c = feats.shape
+        p = nbhd.idx.shape[1]
+        if self.kernel_perm is None:
+            grouped = gather_points(feats, nbhd.idx).permute(0, 1, 3, 2, 4)  # (B, P, A, nn, C)
+            per_kernel = nbhd.weights @ grouped  # (B, P, A, K, C)
+        else:
+            grouped = gather_points(feats.reshape(b, -1, a * c), nbhd.idx)  # (B, P, nn, A*C)
+            agg = (nbhd.weights @ grouped).view(b, p, -1, a, c)  # (B, P, K, A, C)
+            anchor = torch.arange(a, device=feats.device)[:, None]
+            per_kernel = agg[:, :, self.kernel_perm, anchor]  # (B, P, A, K, C)
+        return per_kernel.reshape(b, p, a, -1) @ self.inter_weight.to(feats)
+
+    def intra(self, feats: torch.Tensor) -> torch.Tensor:
+        """feats: (B, P, A, C) -> (B, P, A, C): mixes each anchor with its group neighbours."""
+        b, p, a, _ = feats.shape
+        return feats[:, :, self.intra_idx].reshape(b, p, a, -1) @ self.intra_weight.to(feats)
+
+    def forward(
+        self, feats: torch.Tensor, nbhd: Neighbourhood, center_idx: torch.Tensor | None
+    ) -> torch.Tensor:
+        """feats: (B, Q, A, C_in); center_idx: (B, P) into Q, None if centers = support."""
+        y = self._act_norm(self.inter(feats, nbhd))
+        if self.intra_weight is not None:
+            y = self._act_norm(self.intra(y))
+        if self.skip_weight is None:
+            return y
+        centers = feats if center_idx is None else gather_points(feats, center_idx)
+        return y + self._act_norm(centers @ self.skip_weight.to(feats))
+
+
+_LAYER_KEYS = ("channels", "stride", "radius", "neighbors")
+
+
+def _check_layers(layers: Sequence[Mapping]) -> list[dict]:
+    if not layers:
+        raise ValueError("backbone: `layers` must list at least one layer")
+    out = []
+    for i, spec in enumerate(layers):
+        missing = [k for k in _LAYER_KEYS if k not in spec]
+        if missing:
+            raise ValueError(f"backbone: layers[{i}] lacks {missing}; each needs {_LAYER_KEYS}")
+        spec = {k: spec[k] for k in _LAYER_KEYS}
+        if spec["channels"] < 1 or spec["stride"] < 1 or spec["radius"] <= 0:
+            raise ValueError(f"backbone: layers[{i}] = {spec} needs channels, stride >= 1, radius > 0")
+        out.append(spec)
+    return out
+
+
+class PointConvStack(nn.Module):
+    """A stack of separable point-conv layers over A anchors (A = 60: EPN, A = 1: KPConv-like).
+
+    Args:
+        radius: base ball radius (dataset units); a layer uses ``radius * layer.radius``.
+        layers: per layer ``{channels, stride, radius, neighbors}``; a stride > 1 layer
+            subsamples its input by FPS to ceil(P / stride) centers and starts a new level.
+        num_anchors: 60 or 1.
+        kernel_layout: see :func:`kernel_points`; ``kernel_ratio``: outer shell radius / radius.
+        sigma_ratio: kernel width sigma = sigma_ratio * radius^2 (EPN: 0.5).
+        intra_kernel: anchor neighbours of the intra conv (0: no intra conv).
+        input_xyz: also feed R_a^T (x - mean x) as input features (non-equivariant use only;
+            with the identity anchor it is the centred coordinates).
+        feature_levels: which levels (Python indices) are interpolated to the input points
+            and concatenated into ``feats``; interpolating (B, N, A, D) is memory-bound, so
+            the budget configs use the coarsest level only.
+        negative_slope, norm_eps: leaky ReLU slope and InstanceNorm epsilon.
+    Input (B, N, 3) -> :class:`BackboneOutput`, features at the N points interpolated (3-NN,
+    anchor-wise) from the ``feature_levels`` and concatenated: D = sum of their widths.
+    """
+
+    def __init__(
+        self,
+        radius: float,
+        layers: Sequence[Mapping],
+        num_anchors: int,
+        kernel_layout: str,
+        kernel_ratio: float,
+        sigma_ratio: float,
+        intra_kernel: int,
+        input_xyz: bool,
+        negative_slope: float,
+        norm_eps: float,
+        feature_levels: Sequence[int],
+    ) -> None:
+        super().__init__()
+        if radius <= 0 or kernel_ratio <= 0 or sigma_ratio <= 0:
+            raise ValueError(
+                f"backbone: radius, kernel_ratio, sigma_ratio must be > 0, got "
+                f"{radius}, {kernel_ratio}, {sigma_ratio}"
+            )
+        self.specs = _check_layers(layers)
+        self.radius, self.kernel_ratio, self.sigma_ratio = radius, kernel_ratio, sigma_ratio
+        self.input_xyz = input_xyz
+        anchors = anchors_for(num_anchors)
+        self.register_buffer("anchors", anchors, persistent=False)
+        kernel = kernel_points(kernel_layout)
+        self.register_buffer("kernel", kernel, persistent=False)
+        perm = kernel_permutation(kernel, anchors)
+        intra_idx = intra_kernel_indices(intra_kernel) if intra_kernel and num_anchors > 1 else None
+        in_ch = 4 if input_xyz else 1
+        self.layers = nn.ModuleList()
+        for i, spec in enumerate(self.specs):
+            self.layers.append(
+                SeparableLayer(in_ch, spec["channels"], len(kernel), intra_idx, perm, skip=i > 0,
+                               negative_slope=negative_slope, norm_eps=norm_eps)  # fmt: skip
+            )
+            in_ch = spec["channels"]
+        self.level_dims = [s["channels"] for i, s in enumerate(self.specs)
+                           if i + 1 == len(self.specs) or self.specs[i + 1]["stride"] > 1]  # fmt: skip
+        try:
+            self.feature_levels = sorted({range(len(self.level_dims))[i] for i in feature_levels})
+        except IndexError as err:
+            raise ValueError(f"backbone: feature_levels {list(feature_levels)} out of range for "
+                             f"{len(self.level_dims)} levels") from err  # fmt: skip
+        if not self.feature_levels:
+            raise ValueError("backbone: feature_levels must name at least one level")
+        self.out_dim = sum(self.level_dims[i] for i in self.feature_levels)
+        self.num_anchors = num_anchors
+
+    def _input_feats(self, points: torch.Tensor) -> torch.Tensor:
+        b, n, _ = points.shape
+        ones = points.new_ones(b, n, self.num_anchors, 1)
+        if not self.input_xyz:
+            return ones
+        centered = points - points.mean(dim=1, keepdim=True)
+        rotated = torch.einsum("aji,bnj->bnai", self.anchors.to(points), centered)
+        return torch.cat([ones, rotated], dim=-1)
+
+    def forward(self, points: torch.Tensor) -> BackboneOutput:
+        if points.ndim != 3 or points.shape[-1] != 3:
+            raise ValueError(f"backbone: points must be (B, N, 3), got {tuple(points.shape)}")
+        xyz, feats = points, self._input_feats(points)
+        levels: list[tuple[torch.Tensor, torch.Tensor]] = []
+        nbhd: Neighbourhood | None = None
+        nbhd_key = None
+        for spec, layer in zip(self.specs, self.layers, strict=True):
+            center_idx = None
+            if spec["stride"] > 1:
+                if xyz is not points:
+                    levels.append((xyz, feats))
+                m = math.ceil(xyz.shape[1] / spec["stride"])
+                center_idx = farthest_point_sampling(xyz, m)
+                centers = gather_points(xyz, center_idx)
+            else:
+                centers = xyz
+            # consecutive stride-1 layers with the same ball share the kernel weights
+            key = None if center_idx is not None else (spec["radius"], spec["neighbors"])
+            if key is None or key != nbhd_key:
+                nbhd, nbhd_key = self._neighbourhood(centers, xyz, spec), key
+            feats = layer(feats, nbhd, center_idx)
+            xyz = centers
+        levels.append((xyz, feats))
+        out = torch.cat(
+            [three_nn_interpolate(points, *levels[i]) for i in self.feature_levels], dim=-1
+        )
+        return BackboneOutput(out, levels)
+
+    def _neighbourhood(self, centers: torch.Tensor, support: torch.Tensor, spec: dict):
+        r = self.radius * spec["radius"]
+        kernel = self.kernel * (self.kernel_ratio * r)
+        rotated = None
+        if self.layers[0].kernel_perm is None:
+            rotated = torch.einsum("aij,kj->aki", self.anchors, kernel)
+        return neighbourhood(centers, support, r, spec["neighbors"], kernel,
+                             self.sigma_ratio * r * r, rotated)  # fmt: skip
+
+
+class EPNBackbone(PointConvStack):
+    """SE(3)-equivariant EPN backbone over the 60 icosahedral anchors (see module docstring)."""
+
+    def __init__(
+        self,
+        radius: float,
+        layers: Sequence[Mapping],
+        num_anchors: int = 60,
+        kernel_layout: str = "ico13",
+        kernel_ratio: float = 0.7,
+        sigma_ratio: float = 0.5,
+        intra_kernel: int = 12,
+        negative_slope: float = 0.01,
+        norm_eps: float = 1e-5,
+        feature_levels: Sequence[int] = (-1,),
+    ) -> None:
+        if num_anchors != 60:
+            raise ValueError(f"EPNBackbone: num_anchors must be 60, got {num_anchors}")
+        super().__init__(radius, layers, num_anchors, kernel_layout, kernel_ratio, sigma_ratio,
+                         intra_kernel, False, negative_slope, norm_eps, feature_levels)  # fmt: skip
+
+
+class PointConvBackbone(PointConvStack):
+    """Non-equivariant KPConv-style backbone (A = 1, kernel not rotated), same interface.
+
+    For the "no SE(3) features" ablation: same layer structure without anchors or intra conv;
+    with ``input_xyz`` the centred coordinates are input features, so it is not even
+    rotation-invariant.
+    """
+
+    def __init__(
+        self,
+        radius: float,
+        layers: Sequence[Mapping],
+        kernel_layout: str = "ico13",
+        kernel_ratio: float = 0.7,
+        sigma_ratio: float = 0.5,
+        input_xyz: bool = True,
+        negative_slope: float = 0.01,
+        norm_eps: float = 1e-5,
+        feature_levels: Sequence[int] = (-1,),
+    ) -> None:
+        super().__init__(radius, layers, 1, kernel_layout, kernel_ratio, sigma_ratio, 0,
+                         input_xyz, negative_slope, norm_eps, feature_levels)  # fmt: skip

@@ -1,0 +1,54 @@
+"""The full network: shared backbone on both frames, invariant masks, equivariant motions."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from multibody.models.epn import PointConvStack
+from multibody.models.motion_head import EquivariantMotionHead
+from multibody.models.seg_head import InvariantSegHead
+
+
+class MultibodyNet(nn.Module):
+    """``forward(pc1, pc2)`` -> dict of ``docs/contracts.md``.
+
+    pc1, pc2: (B, N, 3) -> masks1, masks2 (B, N, S); rot (B, S, 3, 3), trans (B, S, 3) part
+    motions frame 1 -> frame 2; rot_logits (B, S, A); feats1, feats2 (B, N, A, D). The
+    backbone runs once on both frames stacked along the batch axis.
+    """
+
+    def __init__(
+        self,
+        backbone: PointConvStack,
+        seg_head: InvariantSegHead,
+        motion_head: EquivariantMotionHead,
+    ) -> None:
+        super().__init__()
+        if seg_head.level_dims != backbone.level_dims:
+            raise ValueError(
+                f"MultibodyNet: seg_head.level_dims {seg_head.level_dims} must equal the "
+                f"backbone's level widths {backbone.level_dims}"
+            )
+        if (motion_head.feat_dim, motion_head.num_anchors) != (
+            backbone.out_dim, backbone.num_anchors
+        ):
+            raise ValueError(
+                f"MultibodyNet: motion_head expects (D, A) = ({motion_head.feat_dim}, "
+                f"{motion_head.num_anchors}), the backbone gives ({backbone.out_dim}, "
+                f"{backbone.num_anchors})"
+            )
+        self.backbone, self.seg_head, self.motion_head = backbone, seg_head, motion_head
+
+    def forward(self, pc1: torch.Tensor, pc2: torch.Tensor) -> dict[str, torch.Tensor]:
+        if pc1.shape != pc2.shape or pc1.ndim != 3 or pc1.shape[-1] != 3:
+            raise ValueError(
+                f"MultibodyNet: pc1 and pc2 must both be (B, N, 3), got {tuple(pc1.shape)} "
+                f"and {tuple(pc2.shape)}"
+            )
+        both = torch.cat([pc1, pc2], dim=0)
+        out = self.backbone(both)
+        masks1, masks2 = self.seg_head(both, out.levels).chunk(2, dim=0)
+        feats1, feats2 = out.feats.chunk(2, dim=0)
+        motion = self.motion_head(pc1, pc2, feats1, feats2, masks1, masks2)
+        return {"masks1": masks1, "masks2": masks2, **motion, "feats1": feats1, "feats2": feats2}

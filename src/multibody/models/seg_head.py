@@ -1,0 +1,98 @@
+"""Point-level invariant segmentation head (paper Section 3.3) with an OGC-style slot decoder."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from multibody.geometry.interpolation import three_nn_interpolate
+from multibody.models.common import anchors_for, rotated_centered_xyz
+
+_INVARIANCE = ("point", "global")
+
+
+class InvariantSegHead(nn.Module):
+    """Soft rigid masks from anchor-pooled (rotation-invariant) backbone features.
+
+    Per level l with features theta (B, P, A, C): selection logits from a 1x1 conv on
+    [theta_a, R_a^T (x - mean x)], w = softmax over anchors, u = sum_a w_a theta_a (B, P, C).
+    ``invariance="point"`` selects per point (the paper's point-level invariance);
+    ``"global"`` softmaxes the point-mean of the logits, one selection per cloud (ablation).
+    Rotating the input by an anchor permutes theta and the rotated coordinates alike, so u
+    is invariant; raw coordinates never enter. The u of all levels are propagated to the N
+    input points (3-NN), concatenated and embedded by an MLP; learned slot queries attend to
+    the points through a small transformer decoder, and the mask is
+    softmax over slots of cos(point embedding, slot) / temperature.
+
+    Args:
+        level_dims: channel widths of the backbone levels used (in the backbone's order).
+        num_anchors: A of the backbone features (60, or 1 for a non-equivariant backbone).
+        num_slots: S; embed_dim, decoder_layers, num_heads, ffn_dim, dropout: the decoder.
+        temperature: of the cosine softmax (OGC: 0.05).
+    Input points (B, N, 3) and levels [(xyz (B, P, 3), feats (B, P, A, C))] -> (B, N, S).
+    """
+
+    def __init__(
+        self,
+        level_dims: Sequence[int],
+        num_slots: int,
+        num_anchors: int = 60,
+        invariance: str = "point",
+        embed_dim: int = 64,
+        decoder_layers: int = 2,
+        num_heads: int = 4,
+        ffn_dim: int = 128,
+        dropout: float = 0.0,
+        temperature: float = 0.05,
+    ) -> None:
+        super().__init__()
+        if invariance not in _INVARIANCE:
+            raise ValueError(f"seg_head: invariance must be one of {_INVARIANCE}, got {invariance!r}")
+        if num_slots < 1 or temperature <= 0:
+            raise ValueError(f"seg_head: need num_slots >= 1 and temperature > 0, got "
+                             f"{num_slots}, {temperature}")  # fmt: skip
+        self.level_dims = list(level_dims)
+        self.invariance = invariance
+        self.temperature = temperature
+        self.register_buffer("anchors", anchors_for(num_anchors), persistent=False)
+        self.selectors = nn.ModuleList(nn.Linear(c + 3, 1) for c in self.level_dims)
+        self.embed = nn.Sequential(
+            nn.Linear(sum(self.level_dims), embed_dim), nn.ReLU(), nn.Linear(embed_dim, embed_dim)
+        )
+        self.slots = nn.Parameter(torch.randn(num_slots, embed_dim) * embed_dim**-0.5)
+        layer = nn.TransformerDecoderLayer(
+            embed_dim, num_heads, ffn_dim, dropout, batch_first=True, norm_first=True
+        )
+        self.decoder = nn.TransformerDecoder(layer, decoder_layers)
+        self.point_proj = nn.Linear(embed_dim, embed_dim)
+        self.slot_proj = nn.Linear(embed_dim, embed_dim)
+
+    def invariant_features(self, level: int, xyz: torch.Tensor, feats: torch.Tensor) -> torch.Tensor:
+        """u = sum_a softmax_a(logit) theta_a. xyz: (B, P, 3), feats: (B, P, A, C) -> (B, P, C)."""
+        rel = rotated_centered_xyz(xyz, self.anchors)  # (B, P, A, 3)
+        logits = self.selectors[level](torch.cat([feats, rel], dim=-1)).squeeze(-1)  # (B, P, A)
+        if self.invariance == "global":
+            logits = logits.mean(dim=1, keepdim=True)
+        w = logits.softmax(dim=-1)
+        return (w.unsqueeze(-2) @ feats).squeeze(-2) if self.invariance == "point" else (
+            torch.einsum("bqa,bpac->bpc", w, feats)
+        )
+
+    def forward(
+        self, points: torch.Tensor, levels: Sequence[tuple[torch.Tensor, torch.Tensor]]
+    ) -> torch.Tensor:
+        dims = [f.shape[-1] for _, f in levels]
+        if dims != self.level_dims:
+            raise ValueError(f"seg_head: configured level_dims {self.level_dims}, backbone gave {dims}")
+        u = [
+            three_nn_interpolate(points, xyz, self.invariant_features(i, xyz, feats))
+            for i, (xyz, feats) in enumerate(levels)
+        ]
+        emb = self.embed(torch.cat(u, dim=-1))  # (B, N, E)
+        slots = self.decoder(self.slots.expand(points.shape[0], -1, -1).to(emb), emb)
+        f = F.normalize(self.point_proj(emb), dim=-1)
+        s = F.normalize(self.slot_proj(slots), dim=-1)
+        return (f @ s.transpose(1, 2) / self.temperature).softmax(dim=-1)
