@@ -1,0 +1,196 @@
+"""Articulated-object generator: published layout, flow vs the generating meshes, splits,
+determinism, the simulated flow estimate and generation on first use."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial.distance import pdist
+
+from multibody.data import articulated as art
+from multibody.data.flow_preds import DEFAULT_VIEW_SEL
+from multibody.data.meshes import PartSampler, transform_points
+from multibody.data.sapien import SapienDataModule, SapienDataset
+
+SCENES, SEED = 14, 3
+
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("articulated")
+    art.generate(out, SCENES, SEED)
+    return out
+
+
+def rebuild(scene_id: int, category: str, seed: int = SEED):
+    """The generating meshes and poses of a scene, by replaying its random stream."""
+    rng = np.random.default_rng([seed, scene_id])
+    obj = art.build_object(category, rng)
+    limits = np.array([j.limits for j in obj.joints])
+    states = art.sample_joint_states(limits, 4, 0.15, rng)
+    meshes, poses = art.normalise(obj.meshes, art.forward_kinematics(obj, states), 1.0)
+    return obj, states, meshes, poses
+
+
+def test_files_have_the_published_names_keys_dtypes_and_shapes(root):
+    folder = root / "mbs-sapien"
+    meta = json.loads((folder / "meta.json").read_text())
+    assert set(meta) == {"train", "val", "test"}
+    ids = sorted(meta["train"] + meta["val"] + meta["test"])
+    assert ids == list(range(SCENES)) and all(isinstance(i, int) for i in ids)
+    assert sorted(p.name for p in (folder / "data").iterdir()) == [f"{i:06d}.npz" for i in ids]
+    view_sel = json.loads((folder / "flow_preds" / "flowstep3d.json").read_text())
+    assert view_sel == {"view_sel": DEFAULT_VIEW_SEL}
+    for i in ids:
+        with np.load(folder / "data" / f"{i:06d}.npz", allow_pickle=True) as z:
+            assert sorted(z.files) == ["pc", "segm", "trans"]
+            pc, segm, trans = z["pc"], z["segm"], z["trans"]
+        assert pc.shape == (4, 512, 3) and pc.dtype == np.float32
+        assert segm.shape == (4, 512) and segm.dtype == np.int64
+        assert trans.dtype == object and trans.shape == ()
+        trans = trans.item()
+        parts = sorted(k for k in trans if k != "cam")
+        assert 2 <= len(parts) <= 6 and parts == list(range(1, len(parts) + 1))
+        for value in trans.values():
+            assert value.shape == (4, 4, 4) and value.dtype == np.float64
+        # every part is present in every frame, labels 1..P
+        for f in range(4):
+            assert set(np.unique(segm[f])) == set(parts)
+        flow = np.load(folder / "flow_preds" / "flowstep3d" / f"{i:06d}.npy")
+        assert flow.shape == (6, 512, 3) and flow.dtype == np.float32
+
+
+def test_flow_moves_points_onto_their_part_surface(root):
+    categories = json.loads((root / "mbs-sapien" / "categories.json").read_text())
+    for split in ("train", "test"):
+        ds = SapienDataset(root, split=split)
+        for index in range(0, len(ds), 5):
+            key = ds.pairs[index]
+            obj, states, meshes, poses = rebuild(int(key.scene), categories[key.scene])
+            scene = ds.load_scene(key.scene)
+            np.testing.assert_allclose(scene["poses"], poses, atol=1e-9)  # replay is faithful
+            item = ds.load_pair(index)
+            moved = item["pc1"].astype(np.float64) + item["flow"]
+            # Back into each point's part frame at frame l: must lie on that part's mesh.
+            to_local = np.linalg.inv(poses[key.l]) @ scene["cam"][key.l]  # (P, 4, 4)
+            local = transform_points(to_local[item["segm1"] - 1], moved)
+            for part, mesh in enumerate(meshes):
+                on_part = item["segm1"] == part + 1
+                _, dist, _ = trimesh.proximity.closest_point(mesh, local[on_part])
+                assert dist.max() < 1e-4, (key, part, dist.max())
+            # real motion: the joints move between the frames, the flow is not zero
+            lo, hi = np.array([j.limits for j in obj.joints]).T
+            assert (np.abs(states[key.l] - states[key.k]) >= 0.15 * (hi - lo) - 1e-9).all()
+            assert np.linalg.norm(item["flow"], axis=1).mean() > 0.01
+
+
+def test_splits_have_disjoint_categories(root):
+    assert len(art.CATEGORIES) >= 10
+    named = [set(v) for v in art.SPLIT_CATEGORIES.values()]
+    assert set.union(*named) == set(art.CATEGORIES)
+    assert sum(map(len, named)) == len(art.CATEGORIES)  # pairwise disjoint
+    meta = json.loads((root / "mbs-sapien" / "meta.json").read_text())
+    categories = json.loads((root / "mbs-sapien" / "categories.json").read_text())
+    seen = {s: {categories[f"{i:06d}"] for i in ids} for s, ids in meta.items()}
+    assert all(seen[s] <= set(art.SPLIT_CATEGORIES[s]) for s in seen)
+    assert len(seen["train"]) == len(art.SPLIT_CATEGORIES["train"])  # 10 scenes cover all 8
+    assert art.split_counts(120, (0.7, 0.1, 0.2)) == {"train": 84, "val": 12, "test": 24}
+    assert art.split_counts(1, (0.7, 0.1, 0.2)) == {"train": 1, "val": 0, "test": 0}
+
+
+@pytest.mark.parametrize("category", sorted(art.CATEGORIES))
+def test_every_category_builds_2_to_6_parts_with_valid_joints(category):
+    for seed in range(4):
+        obj = art.build_object(category, np.random.default_rng(seed))
+        assert 2 <= len(obj.meshes) <= 6 and len(obj.joints) == len(obj.meshes) - 1
+        assert all(m.area > 0 and np.isfinite(m.vertices).all() for m in obj.meshes)
+        for child, joint in enumerate(obj.joints, start=1):
+            assert joint.parent < child and joint.kind in ("revolute", "prismatic")
+            assert joint.limits[0] < joint.limits[1]
+
+
+def test_generation_is_deterministic_per_seed(root, tmp_path):
+    art.generate(tmp_path / "same", SCENES, SEED)
+    art.generate(tmp_path / "other", 3, SEED + 1)
+    for name in ("000000.npz", "000013.npz"):
+        with (
+            np.load(root / "mbs-sapien/data" / name, allow_pickle=True) as a,
+            np.load(tmp_path / "same/mbs-sapien/data" / name, allow_pickle=True) as b,
+        ):
+            np.testing.assert_array_equal(a["pc"], b["pc"])
+            np.testing.assert_array_equal(a["segm"], b["segm"])
+    flows = "mbs-sapien/flow_preds/flowstep3d/000000.npy"
+    np.testing.assert_array_equal(np.load(root / flows), np.load(tmp_path / "same" / flows))
+    with (
+        np.load(tmp_path / "other/mbs-sapien/data/000000.npz") as c,
+        np.load(root / "mbs-sapien/data/000000.npz") as a,
+    ):
+        assert not np.allclose(a["pc"], c["pc"])
+
+
+def test_frames_are_sampled_afresh_and_cameras_look_at_the_object(root):
+    ds = SapienDataset(root, split="val")
+    scene = ds.load_scene(ds.pairs[0].scene)
+    pc, cam = scene["pc"], scene["cam"]
+    # No correspondence: the same index is a different surface point in every frame.
+    item = ds.load_pair(0)
+    assert np.linalg.norm(item["pc1"] + item["flow"] - item["pc2"], axis=1).mean() > 0.05
+    rig = art.DEFAULT_CAMERA
+    for f in range(4):
+        rot = cam[f, :3, :3]
+        np.testing.assert_allclose(rot @ rot.T, np.eye(3), atol=1e-9)
+        distance = np.linalg.norm(cam[f, :3, 3])
+        assert rig.distance[0] <= distance <= rig.distance[1]
+        # the object (centred at the world origin) sits on the camera's -z axis
+        centre = pc[f].mean(0)
+        assert centre[2] < -1.0 and np.linalg.norm(centre[:2]) < 0.3
+    # unit size: the frame-0 object fits a box of diagonal 1, so its diameter is at most 1
+    diameter = pdist(pc[0].astype(np.float64)).max()
+    assert 0.5 < diameter <= 1.0 + 1e-5
+    assert len({round(float(np.linalg.norm(c[:3, 3])), 6) for c in cam}) == 4
+
+
+def test_simulated_flow_is_useful_but_imperfect(root):
+    ds = SapienDataset(root, split="train")
+    errors, magnitudes = [], []
+    for i in range(len(ds)):
+        gt, est = ds.load_pair(i)["flow"], ds.load_precomputed_flow(i)
+        errors.append(np.linalg.norm(est - gt, axis=1))
+        magnitudes.append(np.linalg.norm(gt, axis=1))
+    epe, mag = np.mean(errors), np.mean(magnitudes)
+    assert 0.02 < epe < 0.4 * mag, (epe, mag)
+    # errors are spatially smooth: neighbours share most of their error
+    rng = np.random.default_rng(0)
+    points = np.zeros((200, 3))
+    points[:, 0] = np.linspace(0.0, 2.0, 200)  # a line, so index neighbours are neighbours
+    noise = art.FlowNoise(jitter_sigma=0.0, outlier_fraction=0.0)
+    err = art.noisy_flow(points, np.zeros((200, 3)), noise, rng)
+    near = np.linalg.norm(np.diff(err, axis=0), axis=1).mean()
+    far = np.linalg.norm(err - err[rng.permutation(200)], axis=1).mean()
+    assert near < 0.5 * far
+
+
+def test_part_sampler_covers_every_part_by_area():
+    meshes = [trimesh.creation.box((1, 1, 1)), trimesh.creation.box((0.1, 0.1, 0.1))]
+    points, part = PartSampler(meshes).sample(4000, 20, np.random.default_rng(0))
+    counts = np.bincount(part)
+    assert counts[1] >= 20 and abs(counts[0] / 4000 - 1 / 1.01) < 0.02
+    assert np.allclose(np.abs(points[part == 0]).max(1), 0.5)  # on the big cube's faces
+    assert np.abs(points[part == 1]).max() <= 0.05 + 1e-12
+    assert not (np.diff(part) >= 0).all()  # shuffled, the order says nothing about parts
+
+
+def test_datamodule_generates_on_first_use(tmp_path):
+    dm = SapienDataModule(
+        str(tmp_path / "gen"), generate={"kind": "articulated", "scenes": 3, "seed": 0}
+    )
+    assert not dm.is_present()
+    dm.prepare_data()
+    assert dm.is_present()
+    dm.setup("test")
+    assert len(dm.dataset("test")) == 4
+    assert dm.dataset("test").load_precomputed_flow(3).shape == (512, 3)
