@@ -97,7 +97,8 @@ def _geometry_mesh(geometry: yourdfpy.Geometry, urdf_path: Path, what: str) -> t
     if geometry.mesh is not None:
         path = resolve_mesh_path(geometry.mesh.filename, urdf_path)
         try:
-            mesh = trimesh.load(path, force="mesh")
+            # Unprocessed, so that non-finite vertices reach the check instead of vanishing.
+            mesh = trimesh.load(path, force="mesh", process=False)
         except (ValueError, OSError) as err:
             raise DataFormatError(f"{urdf_path}: cannot read mesh {path} of {what}: {err}") from err
         if geometry.mesh.scale is not None:
@@ -120,7 +121,7 @@ def _link_meshes(link: yourdfpy.Link, urdf_path: Path) -> list[trimesh.Trimesh]:
         what = f"link {link.name!r} geometry {i}"
         mesh = _geometry_mesh(element.geometry, urdf_path, what)
         vertices = np.asarray(mesh.vertices)
-        if len(mesh.faces) == 0 or not np.isfinite(vertices).all():
+        if not np.isfinite(vertices).all():
             warnings.warn(f"{urdf_path}: skipping {what}: non-finite vertices", stacklevel=2)
             continue
         if not mesh.area > 0:
