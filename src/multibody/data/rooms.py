@@ -104,7 +104,8 @@ def imperfect_flow(
     per axis) and, for ``outlier_fraction`` of the points, a random vector of norm
     ``outlier_scale`` times U(0.5, 1.5). Defaults suit rooms (flow ~0.02-0.1).
     """
-    freqs = rng.normal(0.0, 2 * np.pi / smooth_length, size=(num_waves, 3))
+    # Per-axis std 2 pi / (L sqrt 3) gives wave vectors of typical norm 2 pi / L.
+    freqs = rng.normal(0.0, 2 * np.pi / (smooth_length * np.sqrt(3)), size=(num_waves, 3))
     phases = rng.uniform(0, 2 * np.pi, size=num_waves)
     amps = rng.normal(size=(num_waves, 3))
     waves = np.sin(points @ freqs.T + phases)  # (N, W), each of variance 1/2
@@ -342,12 +343,17 @@ def sample_single_view(
 def _split_scenes(
     names: list[str], fractions: tuple[float, float, float], rng: np.random.Generator
 ) -> dict[str, list[str]]:
-    """Random train/val/test split by ``fractions``; val and test get a scene when possible."""
+    """Random train/val/test partition by ``fractions``, at least one scene in each.
+
+    Fewer than three scenes cannot be partitioned: then every split lists all of them, so that
+    smoke-test sized sets still load.
+    """
+    if len(names) < 3:
+        return {split: sorted(names) for split in ("train", "val", "test")}
     order = [names[i] for i in rng.permutation(len(names))]
-    n_val = max(int(round(fractions[1] * len(names))), 1 if len(names) >= 3 else 0)
-    n_test = max(int(round(fractions[2] * len(names))), 1 if len(names) >= 2 else 0)
-    n_train = max(len(names) - n_val - n_test, 1)
-    n_val = min(n_val, len(names) - n_train)
+    n_val = max(int(round(fractions[1] * len(names))), 1)
+    n_test = min(max(int(round(fractions[2] * len(names))), 1), len(names) - n_val - 1)
+    n_train = len(names) - n_val - n_test
     return {
         "train": sorted(order[:n_train]),
         "val": sorted(order[n_train : n_train + n_val]),
