@@ -234,7 +234,8 @@ def _check_layers(layers: Sequence[Mapping]) -> list[dict]:
             raise ValueError(f"backbone: layers[{i}] lacks {missing}; each needs {_LAYER_KEYS}")
         spec = {k: spec[k] for k in _LAYER_KEYS}
         if spec["channels"] < 1 or spec["stride"] < 1 or spec["radius"] <= 0:
-            raise ValueError(f"backbone: layers[{i}] = {spec} needs channels, stride >= 1, radius > 0")
+            raise ValueError(f"backbone: layers[{i}] = {spec} needs channels, stride >= 1 and "
+                             "radius > 0")  # fmt: skip
         out.append(spec)
     return out
 
@@ -297,8 +298,10 @@ class PointConvStack(nn.Module):
                                negative_slope=negative_slope, norm_eps=norm_eps)  # fmt: skip
             )
             in_ch = spec["channels"]
-        self.level_dims = [s["channels"] for i, s in enumerate(self.specs)
-                           if i + 1 == len(self.specs) or self.specs[i + 1]["stride"] > 1]  # fmt: skip
+        # a level ends before each strided layer and at the end
+        ends = [i + 1 == len(self.specs) or self.specs[i + 1]["stride"] > 1
+                for i in range(len(self.specs))]  # fmt: skip
+        self.level_dims = [s["channels"] for s, end in zip(self.specs, ends, strict=True) if end]
         try:
             self.feature_levels = sorted({range(len(self.level_dims))[i] for i in feature_levels})
         except IndexError as err:

@@ -19,6 +19,7 @@ class InvariantSegHead(nn.Module):
 
     Per level l with features theta (B, P, A, C): selection logits from a 1x1 conv on
     [theta_a, R_a^T (x - mean x)], w = softmax over anchors, u = sum_a w_a theta_a (B, P, C).
+    With a single anchor (non-equivariant backbone) u = theta.
     ``invariance="point"`` selects per point (the paper's point-level invariance);
     ``"global"`` softmaxes the point-mean of the logits, one selection per cloud (ablation).
     Rotating the input by an anchor permutes theta and the rotated coordinates alike, so u
@@ -50,7 +51,9 @@ class InvariantSegHead(nn.Module):
     ) -> None:
         super().__init__()
         if invariance not in _INVARIANCE:
-            raise ValueError(f"seg_head: invariance must be one of {_INVARIANCE}, got {invariance!r}")
+            raise ValueError(
+                f"seg_head: invariance must be one of {_INVARIANCE}, got {invariance!r}"
+            )
         if num_slots < 1 or temperature <= 0:
             raise ValueError(f"seg_head: need num_slots >= 1 and temperature > 0, got "
                              f"{num_slots}, {temperature}")  # fmt: skip
@@ -58,7 +61,11 @@ class InvariantSegHead(nn.Module):
         self.invariance = invariance
         self.temperature = temperature
         self.register_buffer("anchors", anchors_for(num_anchors), persistent=False)
-        self.selectors = nn.ModuleList(nn.Linear(c + 3, 1) for c in self.level_dims)
+        # no bias: a constant shift of all anchors' logits cancels in the softmax; a single
+        # anchor needs no selection at all
+        self.selectors = nn.ModuleList(
+            nn.Linear(c + 3, 1, bias=False) for c in self.level_dims if num_anchors > 1
+        )
         self.embed = nn.Sequential(
             nn.Linear(sum(self.level_dims), embed_dim), nn.ReLU(), nn.Linear(embed_dim, embed_dim)
         )
@@ -70,23 +77,27 @@ class InvariantSegHead(nn.Module):
         self.point_proj = nn.Linear(embed_dim, embed_dim)
         self.slot_proj = nn.Linear(embed_dim, embed_dim)
 
-    def invariant_features(self, level: int, xyz: torch.Tensor, feats: torch.Tensor) -> torch.Tensor:
+    def invariant_features(
+        self, level: int, xyz: torch.Tensor, feats: torch.Tensor
+    ) -> torch.Tensor:
         """u = sum_a softmax_a(logit) theta_a. xyz: (B, P, 3), feats: (B, P, A, C) -> (B, P, C)."""
+        if not self.selectors:
+            return feats[:, :, 0]
         rel = rotated_centered_xyz(xyz, self.anchors)  # (B, P, A, 3)
         logits = self.selectors[level](torch.cat([feats, rel], dim=-1)).squeeze(-1)  # (B, P, A)
         if self.invariance == "global":
             logits = logits.mean(dim=1, keepdim=True)
-        w = logits.softmax(dim=-1)
-        return (w.unsqueeze(-2) @ feats).squeeze(-2) if self.invariance == "point" else (
-            torch.einsum("bqa,bpac->bpc", w, feats)
-        )
+        w = logits.softmax(dim=-1)  # (B, P or 1, A)
+        return (w.expand(*feats.shape[:3]).unsqueeze(-2) @ feats).squeeze(-2)
 
     def forward(
         self, points: torch.Tensor, levels: Sequence[tuple[torch.Tensor, torch.Tensor]]
     ) -> torch.Tensor:
         dims = [f.shape[-1] for _, f in levels]
         if dims != self.level_dims:
-            raise ValueError(f"seg_head: configured level_dims {self.level_dims}, backbone gave {dims}")
+            raise ValueError(
+                f"seg_head: configured level_dims {self.level_dims}, backbone gave {dims}"
+            )
         u = [
             three_nn_interpolate(points, xyz, self.invariant_features(i, xyz, feats))
             for i, (xyz, feats) in enumerate(levels)

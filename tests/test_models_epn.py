@@ -1,0 +1,117 @@
+"""EPN backbone: exact anchor-permutation equivariance, translation invariance, fast path."""
+
+import hydra
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from multibody.geometry.so3 import anchor_permutation, icosahedral_group
+from multibody.models import EPNBackbone, PointConvBackbone
+from multibody.models.common import anchors_for
+from multibody.models.epn import kernel_permutation, kernel_points, neighbourhood
+
+LAYERS = [
+    {"channels": 6, "stride": 2, "radius": 1.0, "neighbors": 12},
+    {"channels": 6, "stride": 1, "radius": 1.4, "neighbors": 12},
+    {"channels": 8, "stride": 1, "radius": 1.4, "neighbors": 12},
+    {"channels": 10, "stride": 2, "radius": 2.0, "neighbors": 12},
+]
+GROUP_ELEMENTS = (3, 17, 42, 59)
+
+
+def _cloud(n=128, seed=0):
+    return torch.rand(2, n, 3, generator=torch.Generator().manual_seed(seed), dtype=torch.float64)
+
+
+def _max_rel(a, b):
+    return float((a - b).abs().max() / b.abs().max()) if b.numel() else 0.0
+
+
+def _check_equivariance(net, x):
+    out = net(x)
+    group = icosahedral_group().double()
+    shift = torch.tensor([0.7, -1.3, 2.1], dtype=torch.float64)
+    for g in GROUP_ELEMENTS:
+        moved = net(x @ group[g].T + shift)
+        perm = anchor_permutation(g)
+        assert _max_rel(moved.feats, out.feats[:, :, perm]) < 1e-4
+        for (xyz0, f0), (xyz1, f1) in zip(out.levels, moved.levels, strict=True):
+            assert torch.allclose(xyz1, xyz0 @ group[g].T + shift, atol=1e-9)  # same centers
+            assert _max_rel(f1, f0[:, :, perm]) < 1e-4
+    # the features are not trivially anchor-symmetric, so the permutation check has teeth
+    assert _max_rel(out.feats[:, :, anchor_permutation(3)], out.feats) > 1e-2
+    return out
+
+
+@pytest.mark.parametrize("layout", ["ico13", "epn24"])
+def test_backbone_equivariant_to_group_rotations_and_translations(layout):
+    torch.manual_seed(0)
+    net = EPNBackbone(0.3, LAYERS, kernel_layout=layout, feature_levels=[0, 1]).double()
+    out = _check_equivariance(net, _cloud())
+    assert out.feats.shape == (2, 128, 60, 18)
+    assert [tuple(f.shape) for _, f in out.levels] == [(2, 64, 60, 8), (2, 32, 60, 10)]
+
+
+def test_default_config_backbone_equivariant():
+    node = OmegaConf.load("conf/model/net/epn.yaml").backbone
+    cfg = OmegaConf.create({"dataset": {"scale": {"radius": 0.2}}, "backbone": node})
+    torch.manual_seed(0)
+    net = hydra.utils.instantiate(cfg.backbone).double()
+    _check_equivariance(net, _cloud(256, seed=1))
+
+
+def test_symmetric_kernel_fast_path_matches_rotated_kernel_path():
+    torch.manual_seed(0)
+    fast = EPNBackbone(0.3, LAYERS).double()
+    slow = EPNBackbone(0.3, LAYERS).double()
+    slow.load_state_dict(fast.state_dict())
+    for layer in slow.layers:
+        layer.kernel_perm = None  # forces the explicit per-anchor kernel rotation
+    x = _cloud()
+    # the float32 anchors rotate the explicit kernel with ~1e-7 rounding
+    assert _max_rel(slow(x).feats, fast(x).feats) < 1e-5
+
+
+def test_kernel_layouts():
+    anchors = anchors_for(60)
+    for layout, size in (("ico13", 13), ("ico33", 33)):
+        k = kernel_points(layout)
+        assert k.shape == (size, 3) and float(k[0].norm()) == 0
+        assert torch.allclose(k[1:].norm(dim=-1), torch.ones(size - 1), atol=1e-6)
+        perm = kernel_permutation(k, anchors)
+        assert perm is not None and (perm.sort(dim=1).values == torch.arange(size)).all()
+    assert kernel_permutation(kernel_points("epn24"), anchors) is None
+    with pytest.raises(ValueError, match="kernel_layout"):
+        kernel_points("cube")
+
+
+def test_padded_neighbours_get_zero_weight():
+    x = torch.tensor([[[0.0, 0, 0], [0.05, 0, 0], [3.0, 0, 0], [4.0, 0, 0]]])
+    kernel = kernel_points("ico13") * 0.07
+    nb = neighbourhood(x[:, :1], x, 0.1, 4, kernel, 0.005, None)
+    assert nb.idx[0, 0].tolist() == [0, 1, 0, 0]
+    assert nb.weights.shape == (1, 1, 13, 4)
+    assert (nb.weights[0, 0, :, 2:] == 0).all() and nb.weights[0, 0, 0, 0] == 1
+
+
+def test_pointconv_backbone_interface():
+    torch.manual_seed(0)
+    net = PointConvBackbone(0.3, LAYERS)
+    out = net(_cloud().float())
+    assert out.feats.shape == (2, 128, 1, 10) and net.num_anchors == 1
+
+
+def test_authors_config_parameter_count():
+    # EPN.md section 7 counts 856,224; we drop the first layer's dead skip (64) and the skip
+    # biases that InstanceNorm cancels (32 + 64 + 64 + 64 + 128).
+    node = OmegaConf.load("conf/model/net/epn_authors.yaml").backbone
+    cfg = OmegaConf.create({"dataset": {"scale": {"radius": 0.2}}, "backbone": node})
+    net = hydra.utils.instantiate(cfg.backbone)
+    assert sum(p.numel() for p in net.parameters()) == 856_224 - 64 - 352
+
+
+def test_bad_layers_raise():
+    with pytest.raises(ValueError, match=r"layers\[0\] lacks"):
+        EPNBackbone(0.2, [{"channels": 4, "stride": 2}])
+    with pytest.raises(ValueError, match="feature_levels"):
+        EPNBackbone(0.2, LAYERS, feature_levels=[5])

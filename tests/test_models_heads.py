@@ -1,0 +1,126 @@
+"""Segmentation head invariance and motion head equivariance, through the whole network."""
+
+import math
+
+import pytest
+import torch
+
+from multibody.geometry.so3 import anchor_permutation, cayley_table, icosahedral_group
+from multibody.models import EPNBackbone, EquivariantMotionHead, InvariantSegHead, MultibodyNet
+from multibody.models.motion_head import masked_pool
+
+LAYERS = [
+    {"channels": 6, "stride": 2, "radius": 1.0, "neighbors": 12},
+    {"channels": 10, "stride": 2, "radius": 1.5, "neighbors": 12},
+]
+GROUP_ELEMENTS = (3, 17, 42)
+SHIFT = torch.tensor([0.4, -0.9, 1.7], dtype=torch.float64)
+
+
+def _net(invariance="point"):
+    torch.manual_seed(0)
+    bb = EPNBackbone(0.3, LAYERS)
+    seg = InvariantSegHead(bb.level_dims, 4, invariance=invariance, embed_dim=16, ffn_dim=32)
+    return MultibodyNet(bb, seg, EquivariantMotionHead(bb.out_dim, proj_dim=8)).double()
+
+
+def _clouds(n=128):
+    gen = torch.Generator().manual_seed(1)
+    return [torch.rand(2, n, 3, generator=gen, dtype=torch.float64) for _ in range(2)]
+
+
+def _random_rotation(seed):
+    gen = torch.Generator().manual_seed(seed)
+    q, _ = torch.linalg.qr(torch.randn(3, 3, generator=gen, dtype=torch.float64))
+    return q * torch.det(q).sign()
+
+
+@pytest.mark.parametrize("invariance", ["point", "global"])
+def test_masks_invariant_to_group_rotations_and_translations(invariance):
+    net = _net(invariance)
+    pc1, pc2 = _clouds()
+    out = net(pc1, pc2)
+    assert torch.allclose(out["masks1"].sum(-1), torch.ones(2, 128, dtype=torch.float64))
+    group = icosahedral_group().double()
+    for g in GROUP_ELEMENTS:
+        moved = net(pc1 @ group[g].T + SHIFT, pc2 @ group[g].T - SHIFT)
+        assert (moved["masks1"] - out["masks1"]).abs().max() < 1e-4
+        assert (moved["masks2"] - out["masks2"]).abs().max() < 1e-4
+    assert out["masks1"].std() > 1e-3  # not a constant output
+
+
+def test_masks_under_random_rotation_error_is_measured():
+    # Continuous rotations are only approximately handled by the 60 discrete anchors; the
+    # measured mean |dmask| (untrained, random weights) is recorded in docs/benchmarks.md.
+    net = _net()
+    pc1, pc2 = _clouds()
+    out = net(pc1, pc2)
+    errs = []
+    for seed in range(3):
+        rot = _random_rotation(seed)
+        moved = net(pc1 @ rot.T, pc2 @ rot.T)
+        errs.append(float((moved["masks1"] - out["masks1"]).abs().mean()))
+    assert max(errs) < 0.1
+
+
+def test_motion_head_follows_group_motion():
+    """frame 2 = G frame 1 + t: top candidate is G, translation follows; rotations of either
+    input compose as R(H x1, x2) = R H^T and R(x1, H x2) = H R."""
+    net = _net()
+    pc1, _ = _clouds()
+    group = icosahedral_group().double()
+    table = cayley_table()
+    for g in GROUP_ELEMENTS:
+        pc2 = pc1 @ group[g].T + SHIFT
+        out = net(pc1, pc2)
+        assert (out["rot_logits"].argmax(-1) == g).all()
+        assert torch.allclose(out["masks1"], out["masks2"], atol=1e-4)
+        # t = c2 - R c1 maps the soft centroid of each part in frame 1 onto frame 2's
+        c1 = (out["masks1"].transpose(1, 2) @ pc1) / out["masks1"].sum(1)[..., None]
+        mapped = (out["rot"] @ c1[..., None]).squeeze(-1) + out["trans"]
+        assert (mapped - (c1 @ group[g].T + SHIFT)).abs().max() < 1e-4
+    pc1, pc2 = _clouds()
+    base = net(pc1, pc2)
+    for h in GROUP_ELEMENTS:
+        rh = group[h]
+        moved1 = net(pc1 @ rh.T, pc2)
+        assert (moved1["rot"] - base["rot"] @ rh.T).abs().max() < 1e-4
+        # logits of candidate g' = g h^-1 equal the old logits of g
+        inv = anchor_permutation(h)  # idx(R_h^T R_a)
+        assert (moved1["rot_logits"] - base["rot_logits"][..., table[:, h]]).abs().max() < 1e-4
+        moved2 = net(pc1, pc2 @ rh.T + SHIFT)
+        assert (moved2["rot"] - rh @ base["rot"]).abs().max() < 1e-4
+        assert (moved2["rot_logits"] - base["rot_logits"][..., inv]).abs().max() < 1e-4
+        assert (moved2["trans"] - (base["trans"] @ rh.T + SHIFT)).abs().max() < 1e-4
+
+
+def test_rotation_is_proper():
+    out = _net()(*_clouds())
+    rot = out["rot"]
+    eye = torch.eye(3, dtype=rot.dtype)
+    assert (rot @ rot.transpose(-1, -2) - eye).abs().max() < 1e-6
+    assert (torch.det(rot) - 1).abs().max() < 1e-6
+
+
+def test_masked_pool_matches_reference(rng):
+    feats = torch.randn(2, 7, 3, 4, generator=rng)
+    masks = torch.rand(2, 7, 5, generator=rng)
+    mx = masked_pool(feats, masks, "max", 1e-6)
+    mean = masked_pool(feats, masks, "mean", 1e-6)
+    for b in range(2):
+        for s in range(5):
+            prod = masks[b, :, s, None, None] * feats[b]
+            assert torch.allclose(mx[b, s], prod.max(0).values)
+            assert torch.allclose(mean[b, s], prod.sum(0) / masks[b, :, s].sum(), atol=1e-5)
+
+
+def test_single_anchor_motion_head_regresses_quaternion(rng):
+    head = EquivariantMotionHead(5, num_anchors=1, proj_dim=4)
+    feats = torch.randn(2, 9, 1, 5, generator=rng)
+    masks = torch.rand(2, 9, 3, generator=rng).softmax(-1)
+    pts = torch.rand(2, 9, 3, generator=rng)
+    out = head(pts, pts, feats, feats, masks, masks)
+    assert out["rot"].shape == (2, 3, 3, 3) and out["rot_logits"].shape == (2, 3, 1)
+    # initialised near the identity, so the translation is about the centroid difference (0)
+    assert (out["rot"] - torch.eye(3)).abs().max() < 0.1
+    assert math.isclose(float(torch.det(out["rot"]).mean()), 1.0, rel_tol=1e-5)
