@@ -113,7 +113,7 @@ def test_gt_flow_lands_on_frame2_surfaces(traffic: Path) -> None:
             o3d.core.Tensor(np.asarray(m.faces, np.uint32)),
         )
     dist = rc.compute_distance(o3d.core.Tensor(world.astype(np.float32))).numpy()
-    assert np.quantile(dist, 0.999) < 1e-2 and np.median(dist) < 1e-3
+    assert dist.max() < 1e-3  # zero flow would leave points up to ~1 m off
 
 
 def test_determinism_per_seed(traffic: Path, tmp_path: Path) -> None:
