@@ -194,3 +194,18 @@ def test_datamodule_generates_on_first_use(tmp_path):
     dm.setup("test")
     assert len(dm.dataset("test")) == 4
     assert dm.dataset("test").load_precomputed_flow(3).shape == (512, 3)
+
+
+def test_joints_reject_bad_kinds_and_limits_and_move_as_documented():
+    with pytest.raises(ValueError, match="revolute or prismatic"):
+        art.Joint(0, "ball", (0, 1, 0), (0.0, 1.0))
+    with pytest.raises(ValueError, match="lower, upper"):
+        art.Joint(0, "revolute", (0, 1, 0), (1.0, 0.0))
+    hinge = art.Joint(0, "revolute", (0, 0, 1), (0.0, 2.0), pivot=(1.0, 0.0, 0.0))
+    np.testing.assert_allclose(
+        transform_points(hinge.transform(np.pi / 2), np.array([2.0, 0.0, 0.0])),
+        [1, 1, 0],
+        atol=1e-12,
+    )
+    slide = art.Joint(0, "prismatic", (0, 2, 0), (0.0, 1.0))
+    np.testing.assert_allclose(slide.transform(0.5)[:3, 3], [0, 0.5, 0])

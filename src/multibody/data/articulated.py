@@ -70,7 +70,7 @@ __all__ = [
 
 @dataclass(frozen=True)
 class Joint:
-    """Joint moving a child part relative to ``parent`` (expressed in the parent's frame at rest).
+    """Joint moving a child part relative to ``parent``, in rest-pose world coordinates.
 
     ``kind`` revolute: rotation by the state (radians) about ``axis`` through ``pivot``;
     prismatic: translation by the state along ``axis``. ``limits`` = (lower, upper).
@@ -82,13 +82,18 @@ class Joint:
     limits: tuple[float, float]
     pivot: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
+    def __post_init__(self) -> None:
+        if self.kind not in ("revolute", "prismatic"):
+            raise ValueError(f"joint kind must be revolute or prismatic, got {self.kind!r}")
+        if not self.limits[0] <= self.limits[1]:
+            raise ValueError(f"joint limits must be (lower, upper), got {self.limits}")
+
     def transform(self, state: float) -> np.ndarray:
+        """(4, 4) motion of the child for joint ``state`` (radians or length)."""
         if self.kind == "revolute":
             return axis_angle(np.asarray(self.axis), state, np.asarray(self.pivot))
-        if self.kind == "prismatic":
-            axis = np.asarray(self.axis, dtype=float)
-            return translation(state * axis / np.linalg.norm(axis))
-        raise ValueError(f"joint kind must be revolute or prismatic, got {self.kind!r}")
+        axis = np.asarray(self.axis, dtype=float)
+        return translation(state * axis / np.linalg.norm(axis))
 
 
 @dataclass
