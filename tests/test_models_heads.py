@@ -49,7 +49,7 @@ def test_masks_invariant_to_group_rotations_and_translations(invariance):
     assert out["masks1"].std() > 1e-3  # not a constant output
 
 
-def test_masks_under_random_rotation_error_is_measured():
+def test_masks_under_random_so3_rotation_mean_error_below_1e_2():
     # Continuous rotations are only approximately handled by the 60 discrete anchors; the
     # measured mean |dmask| (untrained, random weights) is recorded in docs/benchmarks.md.
     net = _net()
@@ -60,7 +60,7 @@ def test_masks_under_random_rotation_error_is_measured():
         rot = _random_rotation(seed)
         moved = net(pc1 @ rot.T, pc2 @ rot.T)
         errs.append(float((moved["masks1"] - out["masks1"]).abs().mean()))
-    assert max(errs) < 0.1
+    assert max(errs) < 1e-2  # measured 1.4e-3 to 1.9e-3 (5 seeds), vs 2e-8 for group rotations
 
 
 def test_motion_head_follows_group_motion():
