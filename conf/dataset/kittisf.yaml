@@ -1,0 +1,39 @@
+# KITTI-SF as processed and downsampled by OGC (data/README.md):
+# <root>/data/%06d/{pc1,pc2,segm1,segm2,flow1,flow2}.npy, <root>/splits/{train,val}.txt
+# (copy OGC's data_prepare/kittisf/splits); testing uses val.txt as OGC does.
+datamodule:
+  _target_: multibody.data.kittisf.KITTISFDataModule
+  root: ${paths.data_dir}/kittisf
+  flow_method: flowstep3d
+  num_points: ${dataset.scale.num_points}
+  # OGC's decentralize setting for this dataset (mean of both frames subtracted)
+  decentralize: true
+  batch_size: 4
+  eval_batch_size: 4
+  num_workers: 0
+  seed: ${seed}
+  augmentation:
+    _target_: multibody.data.common.Augmentation
+    rotation: none
+    up_axis: ${dataset.scale.up_axis}
+    jitter: 0.0
+
+# Plain values that model, loss and metric configs read as ${dataset.scale.X}.
+scale:
+  num_points: 8192
+  # Base EPN radius. The authors' 0.2 gives SAPIEN's 512-point objects (unit size) about 70-90
+  # neighbours per ball at the first strided layer (N/2 FPS centres); 1.0 m gives 77 on the
+  # generated 8192-point street scans (0.5 m: 22, 1.5 m: 160). Mean point spacing: 0.13 m.
+  radius: 1.0
+  num_slots: 10
+  up_axis: 1
+  flow_threshold: 0.05
+  # OGC ignores objects under 50 points in KITTI-SF evaluation
+  ignore_npoint_thresh: 50
+  # OGC's config/seg/kittisf/kittisf_unsup.yaml smooth_loss_params
+  smooth_knn: 32
+  smooth_knn_radius: 1.0
+  smooth_knn_weight: 3.0
+  smooth_ball: 64
+  smooth_ball_radius: 2.0
+  smooth_ball_weight: 1.0

@@ -1,0 +1,36 @@
+# OGC-DRSV (single-view OGC-DR) in the same layout as OGC-DR (data/README.md).
+datamodule:
+  _target_: multibody.data.ogc.OGCDRDataModule
+  root: ${paths.data_dir}/ogc_drsv
+  flow_method: flowstep3d
+  num_points: ${dataset.scale.num_points}
+  # OGC's decentralize setting for this dataset (mean of both frames subtracted)
+  decentralize: false
+  batch_size: 8
+  eval_batch_size: 8
+  num_workers: 0
+  seed: ${seed}
+  augmentation:
+    _target_: multibody.data.common.Augmentation
+    rotation: none
+    up_axis: ${dataset.scale.up_axis}
+    jitter: 0.0
+
+# Plain values that model, loss and metric configs read as ${dataset.scale.X}.
+scale:
+  num_points: 2048
+  # Base EPN radius. The authors' 0.2 gives SAPIEN's 512-point objects (unit size) about 70-90
+  # neighbours per ball at the first strided layer (N/2 FPS centres); single-view clouds are
+  # denser on what is seen, so 0.07 gives 74 there (0.06: 57, 0.075: 84).
+  radius: 0.07
+  num_slots: 8
+  up_axis: 1
+  flow_threshold: 0.01
+  ignore_npoint_thresh: 0
+  # OGC's config/seg/ogcdrsv/ogcdrsv_unsup.yaml smooth_loss_params
+  smooth_knn: 8
+  smooth_knn_radius: 0.02
+  smooth_knn_weight: 3.0
+  smooth_ball: 16
+  smooth_ball_radius: 0.04
+  smooth_ball_weight: 1.0
