@@ -1,7 +1,3 @@
-defaults:
-  - override hydra_logging: colorlog
-  - override job_logging: colorlog
-
 run:
   dir: ${paths.log_dir}/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S}
 sweep:

@@ -1,5 +1,8 @@
 # Classical baseline: sklearn DBSCAN on [xyz, flow_weight * flow] of frame 1 (the cold-start
 # flow from the flow_source group). Training-free: `python eval.py model=dbscan dataset=...`.
+# training-free: train.py refuses it, eval.py runs it
+trainable: false
+
 module:
   _target_: multibody.baselines.ClusteringModel
   baseline:

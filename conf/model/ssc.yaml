@@ -1,5 +1,8 @@
 # Classical baseline: sparse subspace clustering (SSC-OMP over each point's nearest
 # neighbours) of the homogeneous motion feature, then spectral clustering (eigengap count).
+# training-free: train.py refuses it, eval.py runs it
+trainable: false
+
 module:
   _target_: multibody.baselines.ClusteringModel
   baseline:

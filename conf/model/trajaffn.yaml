@@ -1,5 +1,8 @@
 # Classical baseline: Gaussian affinity of flow (trajectory) and position on a kNN graph, then
 # spectral clustering (eigengap count).
+# training-free: train.py refuses it, eval.py runs it
+trainable: false
+
 module:
   _target_: multibody.baselines.ClusteringModel
   baseline:

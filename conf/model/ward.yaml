@@ -1,5 +1,8 @@
 # Classical baseline: Ward-linkage agglomerative clustering on [xyz, flow_weight * flow],
 # cut at distance_threshold (set n_clusters to force a count instead).
+# training-free: train.py refuses it, eval.py runs it
+trainable: false
+
 module:
   _target_: multibody.baselines.ClusteringModel
   baseline:

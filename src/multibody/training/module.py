@@ -12,7 +12,7 @@ from torch import nn
 from multibody.flow import FlowMemory
 from multibody.geometry.kabsch import weighted_kabsch
 from multibody.geometry.rotations import apply_rigid
-from multibody.metrics import SceneFlowMetrics, SegmentationMetrics
+from multibody.metrics import MotionMetrics, SceneFlowMetrics, SegmentationMetrics
 from multibody.training.losses import SupervisedLoss, UnsupervisedLoss
 
 
@@ -67,6 +67,7 @@ class MultibodyModule(L.LightningModule):
                 for kind, metric in (
                     ("seg", SegmentationMetrics(ignore_npoint_thresh=ignore_npoint_thresh)),
                     ("flow", SceneFlowMetrics(threshold=flow_threshold)),
+                    ("motion", MotionMetrics()),
                 )
             }
         )
@@ -136,13 +137,18 @@ class MultibodyModule(L.LightningModule):
 
     def _evaluate(self, batch: dict, split: str) -> None:
         out = self.net(batch["pc1"], batch["pc2"])
-        self.metrics[f"{split}_seg"].update(out["masks1"], batch["segm1"], list(batch["scene"]))
+        self.metrics[f"{split}_seg"].update(
+            out["masks1"], batch["segm1"], list(batch["scene"]), frame_index=batch["pair_index"]
+        )
         pred_flow = rigid_flow(batch["pc1"], out["masks1"], out["rot"], out["trans"])
         self.metrics[f"{split}_flow"].update(pred_flow, batch["flow"])
+        self.metrics[f"{split}_motion"].update(
+            out["masks1"], out["rot"], out["trans"], batch["pc1"], batch["flow"], batch["segm1"]
+        )
 
     def _log_epoch(self, split: str) -> dict[str, float]:
         results: dict[str, float] = {}
-        for kind in ("seg", "flow"):
+        for kind in ("seg", "flow", "motion"):
             metric = self.metrics[f"{split}_{kind}"]
             results.update({k: float(v) for k, v in metric.compute().items()})
             metric.reset()

@@ -106,6 +106,11 @@ def build(cfg: DictConfig) -> tuple[L.LightningDataModule, L.LightningModule, L.
 
 def run_train(cfg: DictConfig) -> dict[str, float]:
     """Fit (``cfg.train``), then test the best checkpoint (``cfg.test``); returns test metrics."""
+    if not cfg.model.get("trainable", True):
+        raise ValueError(
+            f"model={choice('model')} is a training-free baseline: run it with "
+            f"`python eval.py model={choice('model')} dataset=...`"
+        )
     prepare(cfg)
     datamodule, model, trainer = build(cfg)
     output_dir = cfg.paths.output_dir
