@@ -1,0 +1,102 @@
+"""Python inference API: ``multibody.load(PATH).segment(pc1, pc2)`` on numpy arrays.
+
+>>> import multibody
+>>> seg = multibody.load("model.pt")          # export file, train.py checkpoint or run dir
+>>> out = seg.segment(pc1, pc2)               # (N, 3) or (B, N, 3) numpy arrays
+>>> out["labels1"], out["rot"], out["trans"]  # hard part labels of frame 1, part motions
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from multibody.export import load_network
+from multibody.training.module import rigid_flow
+
+
+def check_cloud_pair(pc1: Any, pc2: Any) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Validate two point clouds (N, 3) or (B, N, 3) of the same shape.
+
+    Returns them as float32 (B, N, 3) arrays and whether a batch axis was added.
+    """
+    arrays = []
+    for name, value in (("pc1", pc1), ("pc2", pc2)):
+        array = np.asarray(value)
+        if not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
+            raise ValueError(f"{name} must be a numeric array, got dtype {array.dtype}")
+        if array.ndim not in (2, 3) or array.shape[-1] != 3 or array.shape[-2] < 1:
+            raise ValueError(f"{name} must have shape (N, 3) or (B, N, 3), got {array.shape}")
+        finite = np.isfinite(array).all(axis=-1)
+        if not finite.all():
+            first = tuple(int(i) for i in np.argwhere(~finite)[0])
+            raise ValueError(
+                f"{name} has {int((~finite).sum())} point(s) with NaN or inf coordinates "
+                f"(first at index {first})"
+            )
+        arrays.append(array.astype(np.float32, copy=False))
+    if arrays[0].shape != arrays[1].shape:
+        raise ValueError(
+            f"pc1 and pc2 must have the same shape (resample to a common N), got "
+            f"{arrays[0].shape} and {arrays[1].shape}"
+        )
+    unbatched = arrays[0].ndim == 2
+    if unbatched:
+        arrays = [a[None] for a in arrays]
+    return arrays[0], arrays[1], unbatched
+
+
+class Segmenter:
+    """A trained network wrapped for numpy inference (eval mode, no gradients).
+
+    ``scale`` is the ``dataset.scale`` of the training run: inputs should be normalised like
+    that data (and ideally hold ``scale["num_points"]`` points).
+    """
+
+    def __init__(
+        self,
+        net: nn.Module,
+        scale: dict[str, Any] | None = None,
+        device: str | torch.device = "cpu",
+    ) -> None:
+        self.device = torch.device(device)
+        self.net = net.to(self.device).eval()
+        self.scale = dict(scale or {})
+
+    @torch.no_grad()
+    def segment(self, pc1: Any, pc2: Any) -> dict[str, np.ndarray]:
+        """Segment both frames and estimate each part's motion from frame 1 to frame 2.
+
+        pc1, pc2: (N, 3) or (B, N, 3) arrays (not in correspondence). Returns numpy arrays,
+        without the batch axis for unbatched input:
+        ``masks1, masks2`` (B, N, S) soft masks; ``labels1, labels2`` (B, N) int64 argmax
+        parts (the same slot is the same part in both frames); ``rot`` (B, S, 3, 3) and
+        ``trans`` (B, S, 3), the motion ``p' = R p + t`` of each part; ``flow`` (B, N, 3) the
+        scene flow of pc1 the masks and motions imply.
+        """
+        a, b, unbatched = check_cloud_pair(pc1, pc2)
+        p1 = torch.from_numpy(a).to(self.device)
+        p2 = torch.from_numpy(b).to(self.device)
+        out = self.net(p1, p2)
+        result = {
+            "masks1": out["masks1"],
+            "masks2": out["masks2"],
+            "labels1": out["masks1"].argmax(-1),
+            "labels2": out["masks2"].argmax(-1),
+            "rot": out["rot"],
+            "trans": out["trans"],
+            "flow": rigid_flow(p1, out["masks1"], out["rot"], out["trans"]),
+        }
+        return {k: (v[0] if unbatched else v).cpu().numpy() for k, v in result.items()}
+
+def load(path: str | Path, device: str | torch.device = "cpu", which: str = "best") -> Segmenter:
+    """A :class:`Segmenter` from an export file (``.pt``), a train.py checkpoint or a run dir.
+
+    ``which`` picks the ``best`` or ``last`` checkpoint of a run directory.
+    """
+    net, scale = load_network(path, which)
+    return Segmenter(net, scale, device)

@@ -1,0 +1,164 @@
+"""Export a trained network for inference without Hydra or Lightning.
+
+``python -m multibody.export CKPT_OR_RUN_DIR OUT.pt``
+
+``OUT`` is one ``.pt`` file (``torch.save`` of a plain dict, loadable with
+``torch.load(OUT, weights_only=True)``)::
+
+    format        "multibody-export/1"
+    net_config    the resolved ``model.net`` config node of the run (``_target_`` dicts)
+    state_dict    the network's weights (the LightningModule's ``net.*`` entries, unprefixed)
+    scale         the run's ``dataset.scale`` (num_points, radius, ...): the input scale the
+                  network was trained at
+    source        the checkpoint it came from
+
+The network is rebuilt by ``hydra.utils.instantiate(net_config)`` (a plain function call, no
+Hydra app or config files needed); :func:`load_network` does that for an export file, a
+Lightning checkpoint written by ``train.py`` or a run directory.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import torch
+from hydra.utils import instantiate
+from torch import nn
+
+EXPORT_FORMAT = "multibody-export/1"
+#: prefix of the network's entries in ``MultibodyModule.state_dict()``
+NET_PREFIX = "net."
+#: name of the checkpoint entry where ``MultibodyModule.on_save_checkpoint`` stores the config
+CONFIG_KEY = "multibody_config"
+
+
+def resolve_checkpoint(path: str | Path, which: str = "best") -> Path:
+    """The checkpoint file named by ``path``: the file itself, or a run directory's checkpoint.
+
+    For a run directory (``<run>/checkpoints/*.ckpt``, as train.py writes), ``which="best"``
+    picks the newest checkpoint other than ``last.ckpt`` (ModelCheckpoint keeps the best one),
+    falling back to ``last.ckpt``; ``which="last"`` takes ``last.ckpt``.
+    """
+    if which not in ("best", "last"):
+        raise ValueError(f"which must be 'best' or 'last', got {which!r}")
+    path = Path(path)
+    if path.is_file():
+        return path
+    if not path.is_dir():
+        raise FileNotFoundError(f"no checkpoint file or run directory at {path}")
+    folder = path / "checkpoints" if (path / "checkpoints").is_dir() else path
+    last = folder / "last.ckpt"
+    best = sorted(
+        (p for p in folder.glob("*.ckpt") if p.name != last.name),
+        key=lambda p: p.stat().st_mtime,
+    )
+    if which == "best" and best:
+        return best[-1]
+    if last.is_file():
+        return last
+    raise FileNotFoundError(f"{path}: no *.ckpt files in {folder} (expected a train.py run dir)")
+
+
+def read_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Load a train.py checkpoint on CPU and check it carries the run config.
+
+    Lightning checkpoints are pickles (optimizer and loop states): load only trusted files.
+    """
+    path = Path(path)
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # torch raises several unrelated types for a corrupt file
+        raise ValueError(f"cannot read checkpoint {path}: {err}") from err
+    if not isinstance(checkpoint, dict) or "state_dict" not in checkpoint:
+        raise ValueError(f"{path} is not a Lightning checkpoint (no 'state_dict' entry)")
+    config = checkpoint.get(CONFIG_KEY)
+    if not isinstance(config, dict) or "net" not in config.get("model", {}):
+        raise ValueError(
+            f"{path} has no '{CONFIG_KEY}' with model.net: it was not written by train.py's "
+            "MultibodyModule (training-free baselines have no network to export)"
+        )
+    return checkpoint
+
+
+def net_state_dict(state_dict: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The network's weights out of a LightningModule state dict (``net.`` prefix removed)."""
+    weights = {k[len(NET_PREFIX) :]: v for k, v in state_dict.items() if k.startswith(NET_PREFIX)}
+    if not weights:
+        raise ValueError(f"state dict has no '{NET_PREFIX}*' entries: not a MultibodyModule")
+    return weights
+
+
+def build_net(net_config: dict[str, Any], state_dict: dict[str, torch.Tensor]) -> nn.Module:
+    """Instantiate the network from its config node and load its weights (strict), in eval mode."""
+    net = instantiate(net_config)
+    net.load_state_dict(state_dict, strict=True)
+    return net.eval()
+
+
+def export(checkpoint: str | Path, out: str | Path, which: str = "best") -> Path:
+    """Write the export file ``out`` (``.pt``) of a checkpoint or run directory; returns it."""
+    out = Path(out)
+    if out.suffix != ".pt":
+        raise ValueError(f"export OUT must be a .pt file path, got {out}")
+    source = resolve_checkpoint(checkpoint, which)
+    ckpt = read_checkpoint(source)
+    config = ckpt[CONFIG_KEY]
+    payload = {
+        "format": EXPORT_FORMAT,
+        "net_config": config["model"]["net"],
+        "state_dict": net_state_dict(ckpt["state_dict"]),
+        "scale": config.get("dataset", {}).get("scale", {}),
+        "source": str(source),
+    }
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp")
+    torch.save(payload, tmp)
+    tmp.replace(out)  # atomic: a reader never sees a half-written export
+    return out
+
+
+def read_export(path: str | Path) -> dict[str, Any]:
+    """Load an export file (tensors and plain values only: ``weights_only=True``)."""
+    path = Path(path)
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # torch raises several unrelated types for a corrupt file
+        raise ValueError(f"cannot read export file {path}: {err}") from err
+    if not isinstance(payload, dict) or payload.get("format") != EXPORT_FORMAT:
+        found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
+        raise ValueError(f"{path} is not a {EXPORT_FORMAT} file (format: {found!r})")
+    return payload
+
+
+def is_export_file(path: str | Path) -> bool:
+    """Whether ``path`` looks like an export file (``.pt``) rather than a checkpoint / run dir."""
+    return Path(path).suffix == ".pt" and Path(path).is_file()
+
+
+def load_network(path: str | Path, which: str = "best") -> tuple[nn.Module, dict[str, Any]]:
+    """(network in eval mode, its ``dataset.scale``) from an export file, checkpoint or run dir."""
+    if is_export_file(path):
+        payload = read_export(path)
+        return build_net(payload["net_config"], payload["state_dict"]), payload["scale"]
+    ckpt = read_checkpoint(resolve_checkpoint(path, which))
+    config = ckpt[CONFIG_KEY]
+    net = build_net(config["model"]["net"], net_state_dict(ckpt["state_dict"]))
+    return net, config.get("dataset", {}).get("scale", {})
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description="Export a trained network (weights + config).")
+    parser.add_argument("checkpoint", help="a train.py checkpoint (.ckpt) or run directory")
+    parser.add_argument("out", help="the export file to write (.pt)")
+    parser.add_argument(
+        "--which", choices=("best", "last"), default="best", help="checkpoint of a run dir"
+    )
+    args = parser.parse_args(argv)
+    out = export(args.checkpoint, args.out, args.which)
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB)")
+
+
+if __name__ == "__main__":
+    main()
