@@ -1,0 +1,107 @@
+"""``multibody.load(...).segment(pc1, pc2)``: numpy in, masks / labels / part motions out."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import multibody
+from multibody.api import Segmenter, check_cloud_pair
+from multibody.export import export
+from tests.test_export import tiny_run  # noqa: F401 (module-scoped fixture)
+
+N = 48
+
+
+@pytest.fixture(scope="module")
+def segmenter(tiny_run, tmp_path_factory):  # noqa: F811
+    return multibody.load(export(tiny_run, tmp_path_factory.mktemp("export") / "model.pt"))
+
+
+def clouds(b: int | None = None, n: int = N) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(0)
+    shape = (n, 3) if b is None else (b, n, 3)
+    pc1 = 0.3 * rng.standard_normal(shape)
+    return pc1, pc1 + 0.02 * rng.standard_normal(shape)
+
+
+def reference_flow(points, masks, rot, trans):
+    """sum_s m_is (R_s p_i + t_s) - p_i, one point and one part at a time."""
+    flow = np.zeros_like(points)
+    for i, p in enumerate(points):
+        for s in range(masks.shape[1]):
+            flow[i] += masks[i, s] * (rot[s] @ p + trans[s])
+        flow[i] -= p
+    return flow
+
+
+def test_segment_unbatched_outputs(segmenter):
+    out = segmenter.segment(*clouds())
+    s = segmenter.scale["num_slots"]
+    assert isinstance(segmenter, Segmenter)
+    assert out["masks1"].shape == out["masks2"].shape == (N, s)
+    assert out["labels1"].shape == (N,) and out["labels1"].dtype == np.int64
+    assert out["rot"].shape == (s, 3, 3) and out["trans"].shape == (s, 3)
+    np.testing.assert_allclose(out["masks1"].sum(-1), 1.0, atol=1e-5)
+    np.testing.assert_array_equal(out["labels1"], out["masks1"].argmax(-1))
+    np.testing.assert_array_equal(out["labels2"], out["masks2"].argmax(-1))
+    rtr = np.einsum("sji,sjk->sik", out["rot"], out["rot"])
+    np.testing.assert_allclose(rtr, np.broadcast_to(np.eye(3), rtr.shape), atol=1e-4)
+    np.testing.assert_allclose(np.linalg.det(out["rot"]), 1.0, atol=1e-4)
+    pc1, _ = clouds()
+    np.testing.assert_allclose(
+        out["flow"], reference_flow(pc1, out["masks1"], out["rot"], out["trans"]), atol=1e-5
+    )
+
+
+def test_batched_equals_one_by_one(segmenter):
+    pc1, pc2 = clouds(b=2)
+    batched = segmenter.segment(pc1, pc2)
+    for i in range(2):
+        single = segmenter.segment(pc1[i], pc2[i])
+        for key, value in single.items():
+            np.testing.assert_allclose(batched[key][i], value, atol=1e-5, err_msg=key)
+
+
+def test_checkpoint_and_export_give_the_same_segmentation(segmenter, tiny_run):  # noqa: F811
+    pc1, pc2 = clouds()
+    from_ckpt = multibody.load(tiny_run / "checkpoints" / "last.ckpt").segment(pc1, pc2)
+    from_best = multibody.load(tiny_run).segment(pc1, pc2)
+    mine = segmenter.segment(pc1, pc2)
+    # the run has a single epoch: best and last hold the same weights
+    for key in ("masks1", "rot", "trans"):
+        np.testing.assert_array_equal(mine[key], from_ckpt[key])
+        np.testing.assert_array_equal(mine[key], from_best[key])
+
+
+@pytest.mark.parametrize(
+    ("pc1", "pc2", "message"),
+    [
+        (np.zeros((N, 2)), np.zeros((N, 2)), r"pc1 must have shape \(N, 3\)"),
+        (np.zeros((N, 3)), np.zeros((1, 2, N, 3)), r"pc2 must have shape"),
+        (np.zeros((N, 3)), np.zeros((N + 1, 3)), "same shape"),
+        (np.zeros((0, 3)), np.zeros((0, 3)), "pc1 must have shape"),
+        (np.array([["a", "b", "c"]]), np.zeros((1, 3)), "pc1 must be a numeric array"),
+    ],
+)
+def test_bad_shapes_are_named(pc1, pc2, message):
+    with pytest.raises(ValueError, match=message):
+        check_cloud_pair(pc1, pc2)
+
+
+def test_nan_points_are_located():
+    pc1, pc2 = clouds(b=2)
+    pc2[1, 5, 0] = np.nan
+    with pytest.raises(ValueError, match=r"pc2 has 1 point\(s\) with NaN or inf .*\(1, 5\)"):
+        check_cloud_pair(pc1, pc2)
+
+
+def test_import_multibody_stays_light():
+    code = (
+        "import sys, multibody; assert 'torch' not in sys.modules; "
+        "print(callable(multibody.load))"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "True"

@@ -1,0 +1,140 @@
+"""Export: weights + resolved net config in one .pt file, rebuilt without Hydra's app machinery.
+
+``tiny_run`` (a one-step training run on generated data) is shared with test_api / test_viz.
+"""
+
+from pathlib import Path
+
+import pytest
+import torch
+from hydra.utils import instantiate
+
+from multibody.data.generate import generate
+from multibody.export import (
+    EXPORT_FORMAT,
+    export,
+    load_network,
+    main,
+    read_checkpoint,
+    resolve_checkpoint,
+)
+from multibody.training.pipeline import run_train
+from tests.helpers import compose_config
+
+#: the smallest run that writes real checkpoints: one training step, one validation batch
+TINY_OVERRIDES = [
+    "trainer.max_epochs=1",
+    "+trainer.limit_train_batches=1",
+    "+trainer.limit_val_batches=1",
+    "callbacks.rich_progress_bar=null",
+    "callbacks.model_summary=null",
+    "trainer.enable_progress_bar=false",
+    "dataset.datamodule.batch_size=2",
+    "dataset.datamodule.generate.scenes=8",
+    "logger=none",
+    "callbacks.learning_rate_monitor=null",  # it refuses to run without a logger
+    "test=false",
+]
+
+
+def make_data(root: Path) -> Path:
+    """8 generated articulated scenes (15 train / 4 val / 8 test pairs of 512 points)."""
+    return generate("articulated", root / "articulated", scenes=8, seed=0)
+
+
+def train_tiny(out: Path, data: Path, extra: list[str] = ()) -> Path:
+    """Run :data:`TINY_OVERRIDES` (+ ``extra``) and return the run's output directory."""
+    cfg = compose_config(
+        [*TINY_OVERRIDES, f"dataset.datamodule.root={data}", *extra], out, data_dir=data
+    )
+    run_train(cfg)
+    return Path(cfg.paths.output_dir)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("tiny_run")
+    return train_tiny(root, make_data(root))
+
+
+def pair_batch(n: int = 64, b: int = 2) -> tuple[torch.Tensor, torch.Tensor]:
+    gen = torch.Generator().manual_seed(0)
+    pc1 = 0.3 * torch.randn(b, n, 3, generator=gen)
+    return pc1, pc1 + 0.02 * torch.randn(b, n, 3, generator=gen)
+
+
+def test_export_file_rebuilds_the_trained_network(tiny_run, tmp_path):
+    out = export(tiny_run, tmp_path / "model.pt")
+    payload = torch.load(out, map_location="cpu", weights_only=True)  # no pickled objects
+    assert payload["format"] == EXPORT_FORMAT
+    assert payload["scale"]["num_points"] == 512
+    # reference: the LightningModule of the run, restored from its checkpoint
+    ckpt = read_checkpoint(resolve_checkpoint(tiny_run))
+    cfg = compose_config(TINY_OVERRIDES, tmp_path)
+    module = instantiate(cfg.model.module)
+    module.load_state_dict(
+        {k: v for k, v in ckpt["state_dict"].items() if not k.startswith("flow_memory")},
+        strict=False,
+    )
+    module.eval()
+    net = instantiate(payload["net_config"])  # the only Hydra piece: a plain function call
+    net.load_state_dict(payload["state_dict"], strict=True)
+    net.eval()
+    pc1, pc2 = pair_batch()
+    with torch.no_grad():
+        mine, ref = net(pc1, pc2), module(pc1, pc2)
+    for key in ("masks1", "masks2", "rot", "trans"):
+        torch.testing.assert_close(mine[key], ref[key], rtol=0, atol=0)
+    assert not any(k.startswith("flow_memory") for k in payload["state_dict"])
+
+
+def test_load_network_accepts_export_checkpoint_and_run_dir(tiny_run, tmp_path):
+    out = export(tiny_run, tmp_path / "model.pt")
+    pc1, pc2 = pair_batch()
+    results = []
+    for source in (out, resolve_checkpoint(tiny_run), tiny_run):
+        net, scale = load_network(source)
+        assert not net.training and scale["num_slots"] == 8
+        with torch.no_grad():
+            results.append(net(pc1, pc2)["masks1"])
+    torch.testing.assert_close(results[0], results[1], rtol=0, atol=0)
+    torch.testing.assert_close(results[0], results[2], rtol=0, atol=0)
+
+
+def test_cli_writes_the_export(tiny_run, tmp_path, capsys):
+    main([str(tiny_run / "checkpoints" / "last.ckpt"), str(tmp_path / "sub" / "last.pt")])
+    assert (tmp_path / "sub" / "last.pt").is_file()
+    assert "last.pt" in capsys.readouterr().out
+    assert not list((tmp_path / "sub").glob(".*.tmp"))  # the atomic write left no temp file
+
+
+def test_resolve_checkpoint_picks_best_or_last(tiny_run):
+    best = resolve_checkpoint(tiny_run, "best")
+    assert best.name.startswith("epoch_") and best.parent.name == "checkpoints"
+    assert resolve_checkpoint(tiny_run, "last").name == "last.ckpt"
+    assert resolve_checkpoint(best) == best
+    with pytest.raises(ValueError, match="which"):
+        resolve_checkpoint(tiny_run, "newest")
+
+
+def test_bad_inputs_are_named(tiny_run, tmp_path):
+    with pytest.raises(ValueError, match=r"\.pt file"):
+        export(tiny_run, tmp_path / "model.bin")
+    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+        export(tmp_path / "missing", tmp_path / "model.pt")
+    empty = tmp_path / "empty_run"
+    (empty / "checkpoints").mkdir(parents=True)
+    with pytest.raises(FileNotFoundError, match="no \\*.ckpt"):
+        resolve_checkpoint(empty)
+    foreign = tmp_path / "foreign.ckpt"
+    torch.save({"state_dict": {"net.w": torch.zeros(1)}}, foreign)
+    with pytest.raises(ValueError, match="multibody_config"):
+        export(foreign, tmp_path / "model.pt")
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"not a torch file")
+    with pytest.raises(ValueError, match="cannot read export file"):
+        load_network(garbage)
+    other = tmp_path / "other.pt"
+    torch.save({"format": "something-else"}, other)
+    with pytest.raises(ValueError, match="is not a multibody-export/1 file"):
+        load_network(other)
