@@ -29,12 +29,13 @@ TINY_OVERRIDES = [
     "callbacks.rich_progress_bar=null",
     "callbacks.model_summary=null",
     "trainer.enable_progress_bar=false",
-    "dataset.datamodule.batch_size=2",
+    "dataset.datamodule.batch_size=1",
+    "dataset.datamodule.eval_batch_size=1",
     "dataset.datamodule.generate.scenes=8",
-    "logger=none",
-    "callbacks.learning_rate_monitor=null",  # it refuses to run without a logger
     "test=false",
 ]
+#: no logger (LearningRateMonitor refuses to run without one)
+NO_LOGGER = ("logger=none", "callbacks.learning_rate_monitor=null")
 
 
 def make_data(root: Path) -> Path:
@@ -42,8 +43,8 @@ def make_data(root: Path) -> Path:
     return generate("articulated", root / "articulated", scenes=8, seed=0)
 
 
-def train_tiny(out: Path, data: Path, extra: list[str] = ()) -> Path:
-    """Run :data:`TINY_OVERRIDES` (+ ``extra``) and return the run's output directory."""
+def train_tiny(out: Path, data: Path, extra: tuple[str, ...] = NO_LOGGER) -> Path:
+    """Run :data:`TINY_OVERRIDES` + ``extra`` and return the run's output directory."""
     cfg = compose_config(
         [*TINY_OVERRIDES, f"dataset.datamodule.root={data}", *extra], out, data_dir=data
     )
@@ -70,7 +71,7 @@ def test_export_file_rebuilds_the_trained_network(tiny_run, tmp_path):
     assert payload["scale"]["num_points"] == 512
     # reference: the LightningModule of the run, restored from its checkpoint
     ckpt = read_checkpoint(resolve_checkpoint(tiny_run))
-    cfg = compose_config(TINY_OVERRIDES, tmp_path)
+    cfg = compose_config([*TINY_OVERRIDES, *NO_LOGGER], tmp_path)
     module = instantiate(cfg.model.module)
     module.load_state_dict(
         {k: v for k, v in ckpt["state_dict"].items() if not k.startswith("flow_memory")},
