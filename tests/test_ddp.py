@@ -30,6 +30,7 @@ DDP = ["trainer=ddp", "trainer.devices=2", "extras.num_threads=1", "extras.print
 
 
 def config(out: Path, data: Path, extra: list[str]):
+    """The tiny run with batches of 2 (later plain overrides win) and 2 training steps."""
     overrides = [
         *TINY_OVERRIDES,
         *NO_LOGGER,
@@ -39,17 +40,15 @@ def config(out: Path, data: Path, extra: list[str]):
         f"dataset.datamodule.root={data}",
         *extra,
     ]
-    # the later limit_train_batches wins: drop the tiny default of 1
+    # a second `+key=` append would be refused: replace the tiny run's single step
     overrides.remove("+trainer.limit_train_batches=1")
     return compose_config(overrides, out, data_dir=data)
 
 
-def test_metrics(trainer, model, ckpt: Path, **source) -> dict[str, float]:
+def checkpoint_metrics(trainer, model, ckpt: Path, **source) -> dict[str, float]:
+    """Test metrics of ``ckpt``; ``source`` is ``datamodule=`` or ``dataloaders=``."""
     trainer.test(model, ckpt_path=str(ckpt), weights_only=False, **source)
     return dict(model.test_results)
-
-
-test_metrics.__test__ = False  # a helper, not a pytest test
 
 
 def oracle_masks(
@@ -103,16 +102,16 @@ def ddp_main(out: Path, data: Path) -> None:
         "memory_filled": bool(model.flow_memory.filled.all()),
     }
     ckpt = out / "out" / "checkpoints" / "last.ckpt"
-    report["even"] = test_metrics(trainer, model, ckpt, datamodule=datamodule)
+    report["even"] = checkpoint_metrics(trainer, model, ckpt, datamodule=datamodule)
     test_set = datamodule.dataset("test")
     test_set.pairs = test_set.pairs[:ODD_PAIRS]
-    report["odd_padded"] = test_metrics(trainer, model, ckpt, datamodule=datamodule)
+    report["odd_padded"] = checkpoint_metrics(trainer, model, ckpt, datamodule=datamodule)
     report["odd_padded_frames"] = evaluated_frames(trainer)
     sampler = UnrepeatedDistributedSampler(
         test_set, num_replicas=trainer.world_size, rank=trainer.global_rank, shuffle=False
     )
     loader = DataLoader(test_set, batch_size=EVAL_BATCH, sampler=sampler)
-    report["odd_unpadded"] = test_metrics(trainer, model, ckpt, dataloaders=loader)
+    report["odd_unpadded"] = checkpoint_metrics(trainer, model, ckpt, dataloaders=loader)
     report["odd_unpadded_frames"] = evaluated_frames(trainer)
     # uneven shares (4 + 3 frames): the cat-reduced states gather unequal lengths
     report["oracle_odd"] = oracle_segmentation(loader)
@@ -139,7 +138,7 @@ def single_process_metrics(out: Path, data: Path, pairs: int | None) -> dict[str
     if pairs is not None:
         test_set = datamodule.dataset("test")
         test_set.pairs = test_set.pairs[:pairs]
-    return test_metrics(trainer, model, out / "out" / "checkpoints" / "last.ckpt",
+    return checkpoint_metrics(trainer, model, out / "out" / "checkpoints" / "last.ckpt",
                         datamodule=datamodule)
 
 
