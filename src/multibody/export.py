@@ -149,14 +149,19 @@ def load_network(path: str | Path, which: str = "best") -> tuple[nn.Module, dict
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description="Export a trained network (weights + config).")
+    parser = argparse.ArgumentParser(
+        prog="python -m multibody.export", description="Export a trained network + its config."
+    )
     parser.add_argument("checkpoint", help="a train.py checkpoint (.ckpt) or run directory")
     parser.add_argument("out", help="the export file to write (.pt)")
     parser.add_argument(
         "--which", choices=("best", "last"), default="best", help="checkpoint of a run dir"
     )
     args = parser.parse_args(argv)
-    out = export(args.checkpoint, args.out, args.which)
+    try:
+        out = export(args.checkpoint, args.out, args.which)
+    except (ValueError, FileNotFoundError) as err:
+        parser.error(str(err))  # a one-line message and exit status 2, not a traceback
     print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB)")
 
 

@@ -71,7 +71,9 @@ def visualise_scene(
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description="Render a scene's predicted parts and motions.")
+    parser = argparse.ArgumentParser(
+        prog="python -m multibody.viz", description="Render a scene's predicted parts and motions."
+    )
     parser.add_argument("checkpoint", help="a train.py run directory or checkpoint (.ckpt)")
     parser.add_argument("--scene", required=True, help="scene id in the split, e.g. 000006")
     parser.add_argument("--out", default=None, help="output folder (default <run_dir>/viz)")
@@ -82,9 +84,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--point-size", type=float, default=RenderStyle.point_size)
     parser.add_argument("--dpi", type=int, default=RenderStyle.dpi)
     args = parser.parse_args(argv)
-    paths = visualise_scene(
-        args.checkpoint, args.scene, args.out, args.split, args.which, args.root,
-        args.point_size, args.dpi, not args.no_ply,
-    )
+    try:
+        paths = visualise_scene(
+            args.checkpoint, args.scene, args.out, args.split, args.which, args.root,
+            args.point_size, args.dpi, not args.no_ply,
+        )
+    except (ValueError, FileNotFoundError) as err:  # DataFormatError is a ValueError
+        parser.error(str(err))  # a one-line message and exit status 2, not a traceback
     for path in paths:
         print(path)
