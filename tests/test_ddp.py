@@ -22,11 +22,15 @@ from torch.utils.data import DataLoader
 from multibody.metrics import SegmentationMetrics
 from multibody.training.pipeline import build, prepare
 from tests.helpers import ROOT, compose_config
-from tests.test_export import NO_LOGGER, TINY_OVERRIDES, make_data
+from tests.test_export import NO_LOGGER, RENDER, TINY_OVERRIDES, make_data
 
 ODD_PAIRS = 7
 EVAL_BATCH = 2
-DDP = ["trainer=ddp", "trainer.devices=2", "extras.num_threads=1", "extras.print_config=false"]
+# the render callback runs the network on rank 0 only: it must not stall rank 1
+DDP = [
+    "trainer=ddp", "trainer.devices=2", "extras.num_threads=1", "extras.print_config=false",
+    *RENDER,
+]
 
 
 def config(out: Path, data: Path, extra: list[str]):
@@ -149,9 +153,11 @@ def assert_same_metrics(got: dict, want: dict) -> None:
 
 
 def test_two_process_training_completes_with_a_shared_flow_memory(ddp_run):
-    _, _, report = ddp_run
+    out, _, report = ddp_run
     assert report["world_size"] == 2 and report["global_step"] == 2
     assert report["memory_filled"] and report["memory_equal_across_ranks"]
+    renders = out / "out" / "renders" / "epoch_000"
+    assert [p.name for p in renders.glob("*.png")] == ["000005_0-1.png"]
 
 
 def test_ddp_test_metrics_equal_single_process(ddp_run):

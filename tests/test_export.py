@@ -36,6 +36,13 @@ TINY_OVERRIDES = [
 ]
 #: no logger (LearningRateMonitor refuses to run without one)
 NO_LOGGER = ("logger=none", "callbacks.learning_rate_monitor=null")
+#: the render callback on, every epoch, one validation scene
+RENDER = (
+    "callbacks=[default,render]",
+    "callbacks.render.every_n_epochs=1",
+    "callbacks.render.num_scenes=1",
+    "callbacks.render.dpi=30",
+)
 
 
 def make_data(root: Path) -> Path:

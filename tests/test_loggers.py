@@ -8,15 +8,7 @@ from pathlib import Path
 import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from tests.test_export import make_data, train_tiny
-
-#: the render callback on, every epoch, one validation scene
-RENDER = (
-    "callbacks=[default,render]",
-    "callbacks.render.every_n_epochs=1",
-    "callbacks.render.num_scenes=1",
-    "callbacks.render.dpi=30",
-)
+from tests.test_export import RENDER, make_data, train_tiny
 
 
 @pytest.fixture(scope="module")
