@@ -68,7 +68,6 @@ class RenderCallback(L.Callback):
         self.out_dir = out_dir
         self.ply = ply
         self.style = RenderStyle(point_size=point_size, dpi=dpi, up_axis=up_axis)
-        self.written: list[Path] = []
 
     def _due(self, trainer: L.Trainer) -> bool:
         return (
@@ -88,14 +87,13 @@ class RenderCallback(L.Callback):
             k: v.to(pl_module.device) if isinstance(v, torch.Tensor) else v
             for k, v in batch.items()
         }
-        views = predict_views(pl_module.net, batch)
+        views = predict_views(pl_module, batch)  # forward(pc1, pc2) of docs/contracts.md
         out_dir = Path(self.out_dir or Path(trainer.default_root_dir) / "renders")
         out_dir = out_dir / f"epoch_{trainer.current_epoch:03d}"
         images = []
         for view in views:
-            fig, paths = save_view(view, out_dir, self.style, self.ply)
+            fig, _ = save_view(view, out_dir, self.style, self.ply)
             images.append(figure_to_array(fig))
-            self.written += paths
         self._log(trainer, views, images)
         log.info("rendered %d validation pairs to %s", len(views), out_dir)
 
