@@ -23,9 +23,11 @@ Splits use disjoint categories, as in SAPIEN:
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import trimesh
@@ -54,6 +56,7 @@ __all__ = [
     "CameraRig",
     "FlowNoise",
     "Joint",
+    "RigidSceneWriter",
     "build_object",
     "forward_kinematics",
     "generate",
@@ -178,6 +181,16 @@ def _door(
     )
     joint = Joint(0, "revolute", (0.0, -sign, 0.0), (0.0, limit), (hinge_x, y, front_z))
     return trimesh.util.concatenate([mesh, handle]), joint
+
+
+def _knob(
+    panel: float, x: float, y: float, front_z: float
+) -> tuple[trimesh.Trimesh, tuple[float, float, float]]:
+    """A turning knob (disc + grip bar) on a control ``panel`` of that height whose front face
+    is at ``front_z``; returns the mesh and the centre of its disc (the joint pivot)."""
+    center = (x, y, front_z + 0.02)
+    grip = box((panel * 0.08, panel * 0.4, 0.03), (x, y, front_z + 0.05))
+    return trimesh.util.concatenate([cylinder(panel * 0.25, 0.04, center, 2), grip]), center
 
 
 def cabinet_drawers(rng: np.random.Generator) -> ArticulatedObject:
@@ -327,15 +340,7 @@ def oven(rng: np.random.Generator) -> ArticulatedObject:
     joints = [Joint(0, "revolute", (1, 0, 0), (0.0, _u(rng, 1.2, 1.57)), (0, 0, d / 2))]
     knobs = int(rng.integers(0, 4))
     for x in np.linspace(-w / 3, w / 3, knobs):
-        center = (float(x), cavity + panel / 2, d / 2 + 0.02)
-        knob = trimesh.util.concatenate(
-            [
-                cylinder(panel * 0.25, 0.04, center, 2),
-                box(
-                    (panel * 0.08, panel * 0.4, 0.03), (float(x), cavity + panel / 2, d / 2 + 0.05)
-                ),
-            ]
-        )
+        knob, center = _knob(panel, float(x), cavity + panel / 2, d / 2)
         meshes.append(knob)
         joints.append(Joint(0, "revolute", (0, 0, 1), (0.0, _u(rng, 2.0, 4.5)), center))
     return ArticulatedObject("oven", meshes, joints)
@@ -357,15 +362,8 @@ def microwave(rng: np.random.Generator) -> ArticulatedObject:
     meshes = [body, door, plate]
     joints = [joint, Joint(0, "revolute", (0, 1, 0), (0.0, 2 * np.pi), (-panel / 2, t, 0))]
     if rng.random() < 0.5:
-        center = (cavity / 2, h * 0.7, d / 2 + 0.02)
-        meshes.append(
-            trimesh.util.concatenate(
-                [
-                    cylinder(panel * 0.25, 0.04, center, 2),
-                    box((panel * 0.08, panel * 0.4, 0.03), (cavity / 2, h * 0.7, d / 2 + 0.05)),
-                ]
-            )
-        )
+        knob, center = _knob(panel, cavity / 2, h * 0.7, d / 2)
+        meshes.append(knob)
         joints.append(Joint(0, "revolute", (0, 0, 1), (0.0, 4.0), center))
     return ArticulatedObject("microwave", meshes, joints)
 
@@ -656,6 +654,81 @@ def split_counts(scenes: int, fractions: tuple[float, float, float]) -> dict[str
     return {"train": scenes - val - test, "val": val, "test": test}
 
 
+@dataclass
+class RigidSceneWriter:
+    """Writes the numbered scenes of one MultiBodySync-layout dataset, then its index files.
+
+    Scene ``i`` draws from :meth:`scene_rng` = ``default_rng([seed, i])``, so output is
+    deterministic. ``camera`` and ``noise`` may also be given as mappings of their fields
+    (as a config's ``generate:`` block does).
+    """
+
+    folder: Path
+    seed: int
+    frames: int
+    num_points: int
+    min_points_per_part: int
+    object_size: float
+    min_motion: float
+    camera: CameraRig | Mapping[str, Any]
+    noise: FlowNoise | Mapping[str, Any]
+    flow_method: str
+    meta: dict[str, list[int]] = field(default_factory=lambda: {s: [] for s in SPLIT_CATEGORIES})
+    categories: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.frames < 4:
+            raise ValueError(f"frames must be >= 4 (the pairs use frames 0..3), got {self.frames}")
+        if isinstance(self.camera, Mapping):
+            self.camera = CameraRig(**self.camera)
+        if isinstance(self.noise, Mapping):
+            self.noise = FlowNoise(**self.noise)
+
+    def scene_rng(self) -> np.random.Generator:
+        """The random stream of the next scene."""
+        return np.random.default_rng([self.seed, len(self.categories)])
+
+    def add(
+        self,
+        split: str,
+        category: str,
+        meshes: list[trimesh.Trimesh],
+        limits: np.ndarray,
+        part_poses: Callable[[np.ndarray], np.ndarray],
+        rng: np.random.Generator,
+        min_points_per_part: int | None = None,
+    ) -> Path:
+        """Pose, view, sample and write the next scene; ``limits`` (J, 2) of its joints,
+        ``part_poses`` maps joint states (F, J) to part poses (F, P, 4, 4)."""
+        scene_id = len(self.categories)
+        states = sample_joint_states(limits, self.frames, self.min_motion, rng)
+        path = write_rigid_scene(
+            self.folder,
+            scene_id,
+            meshes,
+            part_poses(states),
+            rng,
+            num_points=self.num_points,
+            min_points_per_part=(
+                self.min_points_per_part if min_points_per_part is None else min_points_per_part
+            ),
+            object_size=self.object_size,
+            camera=self.camera,
+            noise=self.noise,
+            flow_method=self.flow_method,
+        )
+        self.meta[split].append(scene_id)
+        self.categories[f"{scene_id:06d}"] = category
+        return path
+
+    def finish(self) -> Path:
+        """Write ``meta.json``, ``categories.json`` and the flow index; returns the folder."""
+        write_view_sel(self.folder, self.flow_method, DEFAULT_VIEW_SEL)
+        (self.folder / "meta.json").write_text(json.dumps(self.meta))
+        (self.folder / "categories.json").write_text(json.dumps(self.categories, indent=0))
+        return self.folder
+
+
 def generate(
     out: Path,
     scenes: int,
@@ -668,8 +741,8 @@ def generate(
     object_size: float = 1.0,
     min_motion: float = 0.15,
     split_fractions: tuple[float, float, float] = (0.7, 0.1, 0.2),
-    camera: CameraRig = DEFAULT_CAMERA,
-    noise: FlowNoise = DEFAULT_NOISE,
+    camera: CameraRig | Mapping[str, Any] = DEFAULT_CAMERA,
+    noise: FlowNoise | Mapping[str, Any] = DEFAULT_NOISE,
     flow_method: str = "flowstep3d",
 ) -> None:
     """Write ``scenes`` articulated objects under ``<out>/<subset>/`` (see module docstring).
@@ -679,36 +752,16 @@ def generate(
     """
     if scenes < 1:
         raise ValueError(f"scenes must be >= 1, got {scenes}")
-    if frames < 4:
-        raise ValueError(f"frames must be >= 4 (the pairs use frames 0..3), got {frames}")
-    folder = Path(out) / subset
-    meta: dict[str, list[int]] = {}
-    categories: dict[str, str] = {}
-    scene_id = 0
+    writer = RigidSceneWriter(
+        Path(out) / subset, seed, frames, num_points, min_points_per_part, object_size,
+        min_motion, camera, noise, flow_method,
+    )
     for split, count in split_counts(scenes, split_fractions).items():
-        meta[split] = []
         names = SPLIT_CATEGORIES[split]
         for j in range(count):
-            rng = np.random.default_rng([seed, scene_id])
+            rng = writer.scene_rng()
             obj = build_object(names[j % len(names)], rng)
             limits = np.array([joint.limits for joint in obj.joints], dtype=float)
-            states = sample_joint_states(limits, frames, min_motion, rng)
-            write_rigid_scene(
-                folder,
-                scene_id,
-                obj.meshes,
-                forward_kinematics(obj, states),
-                rng,
-                num_points=num_points,
-                min_points_per_part=min_points_per_part,
-                object_size=object_size,
-                camera=camera,
-                noise=noise,
-                flow_method=flow_method,
-            )
-            meta[split].append(scene_id)
-            categories[f"{scene_id:06d}"] = obj.category
-            scene_id += 1
-    write_view_sel(folder, flow_method, DEFAULT_VIEW_SEL)
-    (folder / "meta.json").write_text(json.dumps(meta))
-    (folder / "categories.json").write_text(json.dumps(categories, indent=0))
+            poses = partial(forward_kinematics, obj)
+            writer.add(split, obj.category, obj.meshes, limits, poses, rng)
+    writer.finish()

@@ -15,8 +15,10 @@ Batches collate these to (B, N, 3), (B, N), (B,), (B, 2), (B, 3, 3) and a list o
 
 from __future__ import annotations
 
+import inspect
 import math
 import zipfile
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,6 +26,7 @@ from typing import Any
 import lightning as L
 import numpy as np
 import torch
+from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader, Dataset
 
 
@@ -64,6 +67,50 @@ def load_npy(path: Path, what: str = "array file") -> np.ndarray:
         return np.load(path, allow_pickle=False)
     except (ValueError, OSError, EOFError) as err:
         raise DataFormatError(f"cannot read {what} {path}: {err}") from err
+
+
+def load_points(path: Path, what: str, n_points: int | None = None) -> np.ndarray:
+    """Read a checked (N, 3) float32 ``.npy`` array (points or flow) of ``n_points`` rows."""
+    return check_points(load_npy(path, what), str(path), n_points)
+
+
+def load_labels(path: Path, what: str, n_points: int) -> np.ndarray:
+    """Read a checked (N,) int64 ``.npy`` label array matching ``n_points`` points."""
+    return check_labels(load_npy(path, what), str(path), n_points)
+
+
+def read_split(path: Path, data_dir: Path | None = None) -> list[str]:
+    """Scene names of a split file (one a line, blank lines ignored); raises if none.
+
+    With ``data_dir``, every listed scene must also have a folder ``<data_dir>/<scene>``.
+    """
+    names = [line.strip() for line in require_file(path, "split file").read_text().splitlines()]
+    names = [name for name in names if name]
+    if not names:
+        raise DataFormatError(f"split file {path} lists no scenes")
+    if data_dir is not None:
+        missing = [name for name in names if not (data_dir / name).is_dir()]
+        if missing:
+            raise DataFormatError(
+                f"{path} lists {len(missing)} scene(s) without a folder under {data_dir}, "
+                f"e.g. {missing[0]!r}"
+            )
+    return names
+
+
+def decentre(pc1: np.ndarray, pc2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Subtract the mean of both frames' centres from both, as OGC's ``decentralize``.
+
+    pc1: (N, 3), pc2: (M, 3) -> the two moved clouds.
+    """
+    center = (pc1.mean(0) + pc2.mean(0)) / 2
+    return pc1 - center, pc2 - center
+
+
+def pair_keys(scenes: Sequence[str], pairs: Sequence[Sequence[int]]) -> list[PairKey]:
+    """Every frame pair ``(k, l)`` of ``pairs`` for every scene, scene-major."""
+    pair_list = [(int(k), int(l)) for k, l in pairs]
+    return [PairKey(scene, k, l) for scene in scenes for k, l in pair_list]
 
 
 def load_npz(path: Path, keys: tuple[str, ...], what: str = "scene file") -> dict[str, Any]:
@@ -225,9 +272,17 @@ class PairDataset(Dataset):
 
 
 class PairDataModule(L.LightningDataModule):
-    """Base DataModule: builds one :class:`PairDataset` per split via :meth:`make_dataset`."""
+    """Base DataModule: builds one :class:`PairDataset` per split via :meth:`make_dataset`.
+
+    Subclasses name their ``dataset_class``; every constructor option beyond the loader ones
+    (``flow_method``, ``num_points``, ...) is forwarded to it for every split, and one it does
+    not take is refused here, at construction, naming it.
+    """
 
     layout_hint: str = ""
+    dataset_class: type[PairDataset] | None = None
+    #: Parameters of ``dataset_class`` that the DataModule sets itself (per split).
+    _own_dataset_params: frozenset[str] = frozenset({"root", "split", "augmentation", "seed"})
 
     def __init__(
         self,
@@ -237,7 +292,8 @@ class PairDataModule(L.LightningDataModule):
         num_workers: int = 0,
         augmentation: Augmentation | None = None,
         seed: int = 0,
-        generate: dict[str, Any] | None = None,
+        generate: Mapping[str, Any] | None = None,
+        **dataset_options: Any,
     ) -> None:
         super().__init__()
         if batch_size < 1:
@@ -248,27 +304,72 @@ class PairDataModule(L.LightningDataModule):
         self.num_workers = num_workers
         self.augmentation = augmentation
         self.seed = seed
-        self.generate = dict(generate) if generate else None
+        self.generate = plain_dict(generate) if generate else None
+        self.dataset_options = self._checked_options(dataset_options)
         self.datasets: dict[str, PairDataset] = {}
+
+    def _checked_options(self, options: dict[str, Any]) -> dict[str, Any]:
+        if not options:
+            return {}
+        name = type(self).__name__
+        if self.dataset_class is None:
+            raise TypeError(f"{name} takes no dataset options, got {sorted(options)}")
+        accepted = set(inspect.signature(self.dataset_class).parameters)
+        accepted -= self._own_dataset_params
+        unknown = sorted(set(options) - accepted)
+        if unknown:
+            raise TypeError(
+                f"{name}: unknown option(s) {unknown}; besides root, batch sizes, workers, "
+                f"augmentation, seed and generate it takes the options of "
+                f"{self.dataset_class.__name__}: {sorted(accepted)}"
+            )
+        return options
 
     def is_present(self) -> bool:
         """Whether ``root`` already holds this dataset (subclasses check their marker file)."""
         return self.root.is_dir()
 
+    def generator_options(self) -> dict[str, Any]:
+        """Generator keyword arguments that make it write what this DataModule reads."""
+        return {}
+
     def prepare_data(self) -> None:
         """Generate the synthetic dataset on first use when ``generate`` is configured.
 
-        ``generate`` = ``{kind, scenes, seed}`` (see :mod:`multibody.data.generate`); real
-        datasets leave it unset and must already be at ``root``.
+        ``generate`` = ``{kind, scenes, seed, **options}`` (see :mod:`multibody.data.generate`);
+        real datasets leave it unset and must already be at ``root``.
         """
         if self.generate is None or self.is_present():
             return
+        required = self.generator_options()
+        clashes = [
+            f"{key}={self.generate[key]!r} (reads {value!r})"
+            for key, value in required.items()
+            if key in self.generate and self.generate[key] != value
+        ]
+        if clashes:
+            raise ValueError(
+                f"{type(self).__name__}: generate sets {', '.join(clashes)}, so the generated "
+                f"data would not be where this DataModule reads it"
+            )
         from multibody.data.generate import generate
 
-        generate(out=self.root, **self.generate)
+        generate(out=self.root, **{**required, **self.generate})
+
+    def dataset_kwargs(self, split: str) -> dict[str, Any]:
+        """Keyword arguments of ``split``'s dataset beyond root, split, augmentation and seed."""
+        return dict(self.dataset_options)
 
     def make_dataset(self, split: str, augmentation: Augmentation | None) -> PairDataset:
-        raise NotImplementedError
+        if self.dataset_class is None:
+            raise NotImplementedError(f"{type(self).__name__} sets no dataset_class")
+        return self.dataset_class(
+            self.root,
+            split=split,
+            augmentation=augmentation,
+            seed=self.seed,
+            **self.dataset_kwargs(split),
+        )
 
     def dataset(self, split: str) -> PairDataset:
         """The dataset of ``split`` (train / val / test), built on first use and cached."""
@@ -307,3 +408,32 @@ class PairDataModule(L.LightningDataModule):
 
     def test_dataloader(self) -> DataLoader:
         return self._loader("test", shuffle=False)
+
+
+class SplitPairsDataModule(PairDataModule):
+    """A DataModule whose datasets take ``pairs``: ``test_pairs`` for the test split,
+    ``train_pairs`` for train and val (OGC's convention); ``None`` keeps the dataset's
+    default pairs of that split."""
+
+    def __init__(
+        self,
+        root: str,
+        train_pairs: Sequence[Sequence[int]] | None = None,
+        test_pairs: Sequence[Sequence[int]] | None = None,
+        **options: Any,
+    ) -> None:
+        super().__init__(root, **options)
+        self.train_pairs = None if train_pairs is None else [tuple(p) for p in train_pairs]
+        self.test_pairs = None if test_pairs is None else [tuple(p) for p in test_pairs]
+
+    def dataset_kwargs(self, split: str) -> dict[str, Any]:
+        pairs = self.test_pairs if split == "test" else self.train_pairs
+        return {**self.dataset_options, "pairs": pairs}
+
+
+def plain_dict(mapping: Mapping[str, Any]) -> dict[str, Any]:
+    """A plain, resolved ``dict`` copy of a mapping (Hydra's ``DictConfig`` included), so nested
+    generator options reach numpy code as lists and dicts."""
+    if isinstance(mapping, DictConfig):
+        return OmegaConf.to_container(mapping, resolve=True)
+    return dict(mapping)

@@ -19,7 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
-from multibody.data.common import DataFormatError, check_points, load_npy, require_file
+from multibody.data.common import (
+    DataFormatError,
+    PairKey,
+    check_points,
+    load_npy,
+    load_points,
+    require_file,
+)
 
 #: OGC's default pair order for 4-frame scenes.
 DEFAULT_VIEW_SEL: list[list[int]] = [[0, 1], [1, 0], [1, 2], [2, 1], [2, 3], [3, 2]]
@@ -27,6 +34,18 @@ DEFAULT_VIEW_SEL: list[list[int]] = [[0, 1], [1, 0], [1, 2], [2, 1], [2, 3], [3,
 
 def _method_dir(root: Path, method: str) -> Path:
     return Path(root) / "flow_preds" / method
+
+
+def scene_flow_path(root: Path, method: str, scene: str) -> Path:
+    """``<root>/flow_preds/<method>/<scene>.npy``: the flows of one multi-frame scene."""
+    return _method_dir(root, method) / f"{scene}.npy"
+
+
+def kitti_flow_path(root: Path, method: str, scene: str, direction: int) -> Path:
+    """``<root>/flow_preds/<method>/<scene>/flow<direction>.npy`` (1: pc1 -> pc2, 2: back)."""
+    if direction not in (1, 2):
+        raise ValueError(f"direction must be 1 or 2, got {direction}")
+    return _method_dir(root, method) / scene / f"flow{direction}.npy"
 
 
 def write_view_sel(root: Path, method: str, view_sel: list[list[int]] = DEFAULT_VIEW_SEL) -> Path:
@@ -54,7 +73,7 @@ def write_scene_flows(root: Path, method: str, scene: str, flows: np.ndarray) ->
     flows = np.asarray(flows, dtype=np.float32)
     if flows.ndim != 3 or flows.shape[2] != 3:
         raise ValueError(f"scene flows must have shape (V, N, 3), got {flows.shape}")
-    path = _method_dir(root, method) / f"{scene}.npy"
+    path = scene_flow_path(root, method, scene)
     path.parent.mkdir(parents=True, exist_ok=True)
     np.save(path, flows)
     return path
@@ -69,7 +88,7 @@ def read_pair_flow(
         raise DataFormatError(
             f"{_method_dir(root, method)}.json has no pair ({k}, {l}); view_sel = {view_sel}"
         )
-    path = _method_dir(root, method) / f"{scene}.npy"
+    path = scene_flow_path(root, method, scene)
     flows = load_npy(path, "precomputed flow")
     if flows.ndim != 3 or flows.shape[0] != len(view_sel) or flows.shape[1:] != (num_points, 3):
         raise DataFormatError(
@@ -83,10 +102,10 @@ def write_kitti_flows(
     root: Path, method: str, scene: str, flow1: np.ndarray, flow2: np.ndarray
 ) -> Path:
     """Write KITTI-style ``flow1.npy`` / ``flow2.npy`` of one scene; returns the folder."""
-    folder = _method_dir(root, method) / scene
+    folder = kitti_flow_path(root, method, scene, 1).parent
     folder.mkdir(parents=True, exist_ok=True)
-    np.save(folder / "flow1.npy", np.asarray(flow1, dtype=np.float32))
-    np.save(folder / "flow2.npy", np.asarray(flow2, dtype=np.float32))
+    for direction, flow in ((1, flow1), (2, flow2)):
+        np.save(kitti_flow_path(root, method, scene, direction), np.asarray(flow, np.float32))
     return folder
 
 
@@ -94,7 +113,26 @@ def read_kitti_flow(
     root: Path, method: str, scene: str, direction: int, num_points: int
 ) -> np.ndarray:
     """KITTI flow (N, 3): ``direction`` 1 = pc1 -> pc2, 2 = pc2 -> pc1."""
-    if direction not in (1, 2):
-        raise ValueError(f"direction must be 1 or 2, got {direction}")
-    path = _method_dir(root, method) / scene / f"flow{direction}.npy"
-    return check_points(load_npy(path, "precomputed flow"), str(path), num_points)
+    path = kitti_flow_path(root, method, scene, direction)
+    return load_points(path, "precomputed flow", num_points)
+
+
+class SceneFlowPreds:
+    """Precomputed-flow access of a multi-frame dataset (SAPIEN, OGC-DR): one file per scene
+    under ``flow_root``, rows in ``view_sel`` order. Mixed into a :class:`PairDataset`."""
+
+    flow_root: Path
+    flow_method: str
+    num_points: int
+    pairs: list[PairKey]
+
+    def precomputed_flow_path(self, index: int, method: str | None = None) -> Path:
+        """``<flow_root>/flow_preds/<method>/<scene>.npy`` of pair ``index``."""
+        return scene_flow_path(self.flow_root, method or self.flow_method, self.pairs[index].scene)
+
+    def load_precomputed_flow(self, index: int, method: str | None = None) -> np.ndarray:
+        """Precomputed flow (N, 3) float32 of pair ``index`` (default method: ``flow_method``)."""
+        key = self.pairs[index]
+        return read_pair_flow(
+            self.flow_root, method or self.flow_method, key.scene, key.k, key.l, self.num_points
+        )

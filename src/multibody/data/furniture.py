@@ -13,15 +13,12 @@ from collections.abc import Callable
 import numpy as np
 import trimesh
 
+from multibody.data.meshes import box
+
 Builder = Callable[[np.random.Generator], list[trimesh.Trimesh]]
 
 
 Vec3 = tuple[float, float, float]
-
-
-def _box(extents: Vec3, center: Vec3) -> trimesh.Trimesh:
-    move = trimesh.transformations.translation_matrix(center)
-    return trimesh.creation.box(extents=extents, transform=move)
 
 
 def _cylinder(
@@ -43,7 +40,7 @@ def _legs(
     zs = (-(depth / 2 - inset), depth / 2 - inset)
     if round_legs:
         return [_cylinder(thickness / 2, height, (x, height / 2, z)) for x in xs for z in zs]
-    return [_box((thickness, height, thickness), (x, height / 2, z)) for x in xs for z in zs]
+    return [box((thickness, height, thickness), (x, height / 2, z)) for x in xs for z in zs]
 
 
 def _chair(rng: np.random.Generator) -> list[trimesh.Trimesh]:
@@ -52,9 +49,9 @@ def _chair(rng: np.random.Generator) -> list[trimesh.Trimesh]:
     back_h = rng.uniform(0.35, 0.6)
     leg = rng.uniform(0.03, 0.05)
     parts = _legs(w, d, seat_h, leg, leg, bool(rng.integers(2)))
-    parts.append(_box((w, seat_t, d), (0, seat_h + seat_t / 2, 0)))
+    parts.append(box((w, seat_t, d), (0, seat_h + seat_t / 2, 0)))
     back_t = rng.uniform(0.03, 0.06)
-    parts.append(_box((w, back_h, back_t), (0, seat_h + seat_t + back_h / 2, -d / 2 + back_t / 2)))
+    parts.append(box((w, back_h, back_t), (0, seat_h + seat_t + back_h / 2, -d / 2 + back_t / 2)))
     return parts
 
 
@@ -70,7 +67,7 @@ def _table(rng: np.random.Generator) -> list[trimesh.Trimesh]:
     w, d = rng.uniform(0.8, 1.6), rng.uniform(0.6, 1.0)
     h, t, leg = rng.uniform(0.65, 0.78), rng.uniform(0.03, 0.06), rng.uniform(0.04, 0.08)
     parts = _legs(w, d, h - t, leg, rng.uniform(leg, 0.12), bool(rng.integers(2)))
-    parts.append(_box((w, t, d), (0, h - t / 2, 0)))
+    parts.append(box((w, t, d), (0, h - t / 2, 0)))
     return parts
 
 
@@ -80,9 +77,9 @@ def _desk(rng: np.random.Generator) -> list[trimesh.Trimesh]:
     ped_w = rng.uniform(0.3, 0.45)
     panel = rng.uniform(0.02, 0.04)
     parts = [
-        _box((w, t, d), (0, h - t / 2, 0)),
-        _box((ped_w, h - t, d), (w / 2 - ped_w / 2, (h - t) / 2, 0)),  # drawer pedestal
-        _box((panel, h - t, d), (-w / 2 + panel / 2, (h - t) / 2, 0)),  # side panel
+        box((w, t, d), (0, h - t / 2, 0)),
+        box((ped_w, h - t, d), (w / 2 - ped_w / 2, (h - t) / 2, 0)),  # drawer pedestal
+        box((panel, h - t, d), (-w / 2 + panel / 2, (h - t) / 2, 0)),  # side panel
     ]
     return parts
 
@@ -93,10 +90,10 @@ def _sofa(rng: np.random.Generator) -> list[trimesh.Trimesh]:
     arm_w, arm_h, back_t = rng.uniform(0.1, 0.2), rng.uniform(0.15, 0.25), rng.uniform(0.15, 0.25)
     inner = w - 2 * arm_w
     return [
-        _box((inner, base_h, d), (0, base_h / 2, 0)),
-        _box((inner, back_h, back_t), (0, base_h + back_h / 2, -d / 2 + back_t / 2)),
-        _box((arm_w, base_h + arm_h, d), (-w / 2 + arm_w / 2, (base_h + arm_h) / 2, 0)),
-        _box((arm_w, base_h + arm_h, d), (w / 2 - arm_w / 2, (base_h + arm_h) / 2, 0)),
+        box((inner, base_h, d), (0, base_h / 2, 0)),
+        box((inner, back_h, back_t), (0, base_h + back_h / 2, -d / 2 + back_t / 2)),
+        box((arm_w, base_h + arm_h, d), (-w / 2 + arm_w / 2, (base_h + arm_h) / 2, 0)),
+        box((arm_w, base_h + arm_h, d), (w / 2 - arm_w / 2, (base_h + arm_h) / 2, 0)),
     ]
 
 
@@ -106,9 +103,9 @@ def _bed(rng: np.random.Generator) -> list[trimesh.Trimesh]:
     head_h, head_t = rng.uniform(0.4, 0.8), rng.uniform(0.05, 0.1)
     body = length - head_t
     return [
-        _box((w, frame_h, body), (0, frame_h / 2, head_t / 2)),
-        _box((w * 0.97, mattress_h, body * 0.97), (0, frame_h + mattress_h / 2, head_t / 2)),
-        _box((w, frame_h + head_h, head_t), (0, (frame_h + head_h) / 2, -length / 2 + head_t / 2)),
+        box((w, frame_h, body), (0, frame_h / 2, head_t / 2)),
+        box((w * 0.97, mattress_h, body * 0.97), (0, frame_h + mattress_h / 2, head_t / 2)),
+        box((w, frame_h + head_h, head_t), (0, (frame_h + head_h) / 2, -length / 2 + head_t / 2)),
     ]
 
 
@@ -117,10 +114,10 @@ def _cabinet(rng: np.random.Generator) -> list[trimesh.Trimesh]:
     plinth = rng.uniform(0.05, 0.1)
     handle = rng.uniform(0.08, 0.2)
     return [
-        _box((w * 0.95, plinth, d * 0.95), (0, plinth / 2, 0)),
-        _box((w, h - plinth, d), (0, plinth + (h - plinth) / 2, 0)),
-        _box((0.02, handle, 0.02), (w / 4, plinth + (h - plinth) * 0.6, d / 2 + 0.01)),
-        _box((0.02, handle, 0.02), (-w / 4, plinth + (h - plinth) * 0.6, d / 2 + 0.01)),
+        box((w * 0.95, plinth, d * 0.95), (0, plinth / 2, 0)),
+        box((w, h - plinth, d), (0, plinth + (h - plinth) / 2, 0)),
+        box((0.02, handle, 0.02), (w / 4, plinth + (h - plinth) * 0.6, d / 2 + 0.01)),
+        box((0.02, handle, 0.02), (-w / 4, plinth + (h - plinth) * 0.6, d / 2 + 0.01)),
     ]
 
 
@@ -130,12 +127,12 @@ def _shelf(rng: np.random.Generator) -> list[trimesh.Trimesh]:
     n_boards = int(rng.integers(3, 6))
     inner = w - 2 * t
     parts = [
-        _box((t, h, d), (-w / 2 + t / 2, h / 2, 0)),
-        _box((t, h, d), (w / 2 - t / 2, h / 2, 0)),
-        _box((inner, h, t), (0, h / 2, -d / 2 + t / 2)),  # back panel
+        box((t, h, d), (-w / 2 + t / 2, h / 2, 0)),
+        box((t, h, d), (w / 2 - t / 2, h / 2, 0)),
+        box((inner, h, t), (0, h / 2, -d / 2 + t / 2)),  # back panel
     ]
     for y in np.linspace(t / 2, h - t / 2, n_boards):
-        parts.append(_box((inner, t, d - t), (0, float(y), t / 2)))
+        parts.append(box((inner, t, d - t), (0, float(y), t / 2)))
     return parts
 
 
@@ -159,9 +156,9 @@ def _bench(rng: np.random.Generator) -> list[trimesh.Trimesh]:
     h, t, slab = rng.uniform(0.4, 0.5), rng.uniform(0.04, 0.08), rng.uniform(0.04, 0.08)
     inset = rng.uniform(0.05, 0.2)
     return [
-        _box((w, t, d), (0, h - t / 2, 0)),
-        _box((slab, h - t, d), (-w / 2 + inset, (h - t) / 2, 0)),
-        _box((slab, h - t, d), (w / 2 - inset, (h - t) / 2, 0)),
+        box((w, t, d), (0, h - t / 2, 0)),
+        box((slab, h - t, d), (-w / 2 + inset, (h - t) / 2, 0)),
+        box((slab, h - t, d), (w / 2 - inset, (h - t) / 2, 0)),
     ]
 
 

@@ -29,17 +29,16 @@ import numpy as np
 
 from multibody.data.common import (
     Augmentation,
-    DataFormatError,
-    PairDataModule,
     PairDataset,
-    PairKey,
-    check_labels,
-    check_points,
-    load_npy,
+    SplitPairsDataModule,
+    decentre,
+    load_labels,
+    load_points,
+    pair_keys,
+    read_split,
     require_dir,
 )
-from multibody.data.flow_preds import read_kitti_flow
-from multibody.data.ogc import read_split
+from multibody.data.flow_preds import kitti_flow_path, read_kitti_flow
 
 TRAIN_PAIRS: tuple[tuple[int, int], ...] = ((0, 1),)
 TEST_PAIRS: tuple[tuple[int, int], ...] = ((0, 1), (1, 0))
@@ -78,30 +77,22 @@ class KITTISFDataset(PairDataset):
         self.flow_method = flow_method
         self.num_points = num_points
         self.decentralize = decentralize
-        split_path = self.root / "splits" / split_files[split]
-        self.scenes = read_split(split_path)
-        missing = [s for s in self.scenes if not (self.root / "data" / s).is_dir()]
-        if missing:
-            raise DataFormatError(
-                f"{split_path} lists {len(missing)} scene(s) without a folder under "
-                f"{self.root / 'data'}, e.g. {missing[0]!r}"
-            )
+        self.scenes = read_split(self.root / "splits" / split_files[split], self.root / "data")
         if pairs is None:
             pairs = TEST_PAIRS if split == "test" else TRAIN_PAIRS
-        pair_list = [(int(k), int(l)) for k, l in pairs]
-        bad = [p for p in pair_list if sorted(p) != [0, 1]]
+        self.pairs = pair_keys(self.scenes, pairs)
+        bad = sorted({(p.k, p.l) for p in self.pairs if sorted((p.k, p.l)) != [0, 1]})
         if bad:
             raise ValueError(f"KITTI-SF pairs must be (0, 1) or (1, 0), got {bad}")
-        self.pairs = [PairKey(scene, k, l) for scene in self.scenes for k, l in pair_list]
 
     def _frame(self, scene: str, frame: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Checked ``pc (N, 3), segm (N,), flow (N, 3)`` of frame 0 or 1 (files ``*1`` / ``*2``)."""
         folder = self.root / "data" / scene
         n = frame + 1
         pc_path, segm_path, flow_path = (folder / f"{k}{n}.npy" for k in ("pc", "segm", "flow"))
-        pc = check_points(load_npy(pc_path, "point cloud"), str(pc_path), self.num_points)
-        segm = check_labels(load_npy(segm_path, "segmentation"), str(segm_path), len(pc))
-        flow = check_points(load_npy(flow_path, "scene flow"), str(flow_path), len(pc))
+        pc = load_points(pc_path, "point cloud", self.num_points)
+        segm = load_labels(segm_path, "segmentation", len(pc))
+        flow = load_points(flow_path, "scene flow", len(pc))
         return pc, segm, flow
 
     def load_pair(self, index: int) -> dict[str, np.ndarray]:
@@ -109,13 +100,13 @@ class KITTISFDataset(PairDataset):
         pc1, segm1, flow = self._frame(key.scene, key.k)
         pc2, segm2, _ = self._frame(key.scene, key.l)
         if self.decentralize:
-            center = (pc1.mean(0) + pc2.mean(0)) / 2
-            pc1, pc2 = pc1 - center, pc2 - center
+            pc1, pc2 = decentre(pc1, pc2)
         return {"pc1": pc1, "pc2": pc2, "segm1": segm1, "segm2": segm2, "flow": flow}
 
-    def precomputed_flow_path(self, index: int) -> Path:
+    def precomputed_flow_path(self, index: int, method: str | None = None) -> Path:
+        """``flow_preds/<method>/<scene>/flow1.npy`` for (0, 1), ``flow2.npy`` for (1, 0)."""
         key = self.pairs[index]
-        return self.root / "flow_preds" / self.flow_method / key.scene / f"flow{key.k + 1}.npy"
+        return kitti_flow_path(self.root, method or self.flow_method, key.scene, key.k + 1)
 
     def load_precomputed_flow(self, index: int, method: str | None = None) -> np.ndarray:
         """Precomputed flow (N, 3) of pair ``index``: ``flow1`` for (0, 1), ``flow2`` for (1, 0)."""
@@ -125,49 +116,19 @@ class KITTISFDataset(PairDataset):
         )
 
 
-class KITTISFDataModule(PairDataModule):
-    """DataModule of OGC's KITTI-SF, or of traffic scenes generated in its layout."""
+class KITTISFDataModule(SplitPairsDataModule):
+    """DataModule of OGC's KITTI-SF, or of traffic scenes generated in its layout.
+
+    Options beyond :class:`SplitPairsDataModule`'s (``flow_method``, ``num_points``,
+    ``decentralize``, ``split_files``) are those of :class:`KITTISFDataset`.
+    """
 
     layout_hint = LAYOUT_HINT
+    dataset_class = KITTISFDataset
 
-    def __init__(
-        self,
-        root: str,
-        batch_size: int = 4,
-        eval_batch_size: int | None = None,
-        num_workers: int = 0,
-        augmentation: Augmentation | None = None,
-        seed: int = 0,
-        generate: dict[str, Any] | None = None,
-        flow_method: str = "flowstep3d",
-        num_points: int = 8192,
-        train_pairs: Sequence[Sequence[int]] = TRAIN_PAIRS,
-        test_pairs: Sequence[Sequence[int]] = TEST_PAIRS,
-        decentralize: bool = True,
-        split_files: Mapping[str, str] = SPLIT_FILES,
-    ) -> None:
-        super().__init__(
-            root, batch_size, eval_batch_size, num_workers, augmentation, seed, generate
-        )
-        self.flow_method = flow_method
-        self.num_points = num_points
-        self.train_pairs = [tuple(p) for p in train_pairs]
-        self.test_pairs = [tuple(p) for p in test_pairs]
-        self.decentralize = decentralize
-        self.split_files = dict(split_files)
+    def __init__(self, root: str, batch_size: int = 4, **options: Any) -> None:
+        super().__init__(root, batch_size=batch_size, **options)
 
     def is_present(self) -> bool:
-        return all((self.root / "splits" / name).is_file() for name in self.split_files.values())
-
-    def make_dataset(self, split: str, augmentation: Augmentation | None) -> KITTISFDataset:
-        return KITTISFDataset(
-            self.root,
-            split,
-            augmentation,
-            self.seed,
-            self.flow_method,
-            self.num_points,
-            self.test_pairs if split == "test" else self.train_pairs,
-            self.decentralize,
-            self.split_files,
-        )
+        split_files = self.dataset_options.get("split_files", SPLIT_FILES)
+        return all((self.root / "splits" / name).is_file() for name in split_files.values())

@@ -22,23 +22,23 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from multibody.data.common import (
     Augmentation,
     DataFormatError,
-    PairDataModule,
     PairDataset,
-    PairKey,
-    check_labels,
-    check_points,
+    SplitPairsDataModule,
+    decentre,
+    load_labels,
     load_npy,
+    load_points,
+    pair_keys,
+    read_split,
     require_dir,
-    require_file,
 )
-from multibody.data.flow_preds import read_pair_flow
+from multibody.data.flow_preds import SceneFlowPreds
 
 #: OGC's ``train_seg.py`` pairs (also its validation pairs).
 TRAIN_PAIRS: tuple[tuple[int, int], ...] = ((0, 1), (1, 2), (2, 3))
@@ -74,15 +74,6 @@ def pose_flow(
     return (transform_by_label(points, labels, rel) - points).astype(np.float32)
 
 
-def read_split(path: Path) -> list[str]:
-    """Scene names of a split file (one a line, blank lines ignored); raises if none."""
-    names = [line.strip() for line in require_file(path, "split file").read_text().splitlines()]
-    names = [name for name in names if name]
-    if not names:
-        raise DataFormatError(f"split file {path} lists no scenes")
-    return names
-
-
 def check_poses(poses: np.ndarray, source: str) -> np.ndarray:
     """Check an (n, 4, 4) stack of finite rigid poses; returns it as float64."""
     poses = np.asarray(poses)
@@ -97,7 +88,7 @@ def check_poses(poses: np.ndarray, source: str) -> np.ndarray:
     return poses.astype(np.float64, copy=False)
 
 
-class OGCDRDataset(PairDataset):
+class OGCDRDataset(SceneFlowPreds, PairDataset):
     """Frame pairs of one split of OGC-DR or OGC-DRSV (see the module docstring for the layout).
 
     ``pairs`` (list of (k, l)) defaults to OGC's choice for ``split``. ``decentralize``
@@ -119,23 +110,16 @@ class OGCDRDataset(PairDataset):
         super().__init__(augmentation, seed)
         if split not in SPLITS:
             raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
-        self.root = require_dir(Path(root), LAYOUT_HINT)
+        self.root = self.flow_root = require_dir(Path(root), LAYOUT_HINT)
         self.split = split
         self.flow_method = flow_method
         self.num_points = num_points
         self.decentralize = decentralize
         data_dir = self.root / "data"
-        self.scenes = read_split(data_dir / f"{split}.lst")
-        missing = [s for s in self.scenes if not (data_dir / s).is_dir()]
-        if missing:
-            raise DataFormatError(
-                f"{data_dir / (split + '.lst')} lists {len(missing)} scene(s) without a folder "
-                f"under {data_dir}, e.g. {missing[0]!r}"
-            )
+        self.scenes = read_split(data_dir / f"{split}.lst", data_dir)
         if pairs is None:
             pairs = TEST_PAIRS if split == "test" else TRAIN_PAIRS
-        pair_list = [(int(k), int(l)) for k, l in pairs]
-        self.pairs = [PairKey(scene, k, l) for scene in self.scenes for k, l in pair_list]
+        self.pairs = pair_keys(self.scenes, pairs)
 
     def scene_dir(self, scene: str) -> Path:
         return self.root / "data" / scene
@@ -146,8 +130,8 @@ class OGCDRDataset(PairDataset):
         pc_path = folder / f"pc_{frame:02d}.npy"
         segm_path = folder / f"segm_{frame:02d}.npy"
         pose_path = folder / f"pose_{frame:02d}.npy"
-        pc = check_points(load_npy(pc_path, "point cloud"), str(pc_path), self.num_points)
-        segm = check_labels(load_npy(segm_path, "segmentation"), str(segm_path), len(pc))
+        pc = load_points(pc_path, "point cloud", self.num_points)
+        segm = load_labels(segm_path, "segmentation", len(pc))
         pose = check_poses(load_npy(pose_path, "object poses"), str(pose_path))
         if segm.size and segm.max() > len(pose):
             raise DataFormatError(
@@ -167,61 +151,19 @@ class OGCDRDataset(PairDataset):
             )
         flow = pose_flow(pc1, segm1, pose1, pose2)
         if self.decentralize:
-            center = (pc1.mean(0) + pc2.mean(0)) / 2
-            pc1, pc2 = pc1 - center, pc2 - center
+            pc1, pc2 = decentre(pc1, pc2)
         return {"pc1": pc1, "pc2": pc2, "segm1": segm1, "segm2": segm2, "flow": flow}
 
-    def precomputed_flow_path(self, index: int) -> Path:
-        return self.root / "flow_preds" / self.flow_method / f"{self.pairs[index].scene}.npy"
 
-    def load_precomputed_flow(self, index: int, method: str | None = None) -> np.ndarray:
-        """Precomputed flow (N, 3) of pair ``index`` from OGC's ``flow_preds`` layout."""
-        key = self.pairs[index]
-        return read_pair_flow(
-            self.root, method or self.flow_method, key.scene, key.k, key.l, self.num_points
-        )
+class OGCDRDataModule(SplitPairsDataModule):
+    """DataModule of OGC-DR / OGC-DRSV, or of rooms generated in their layout (``generate``).
 
-
-class OGCDRDataModule(PairDataModule):
-    """DataModule of OGC-DR / OGC-DRSV, or of rooms generated in their layout (``generate``)."""
+    Options beyond :class:`SplitPairsDataModule`'s (``flow_method``, ``num_points``,
+    ``decentralize``) are those of :class:`OGCDRDataset`.
+    """
 
     layout_hint = LAYOUT_HINT
-
-    def __init__(
-        self,
-        root: str,
-        batch_size: int = 8,
-        eval_batch_size: int | None = None,
-        num_workers: int = 0,
-        augmentation: Augmentation | None = None,
-        seed: int = 0,
-        generate: dict[str, Any] | None = None,
-        flow_method: str = "flowstep3d",
-        num_points: int = 2048,
-        train_pairs: Sequence[Sequence[int]] = TRAIN_PAIRS,
-        test_pairs: Sequence[Sequence[int]] = TEST_PAIRS,
-        decentralize: bool = False,
-    ) -> None:
-        super().__init__(
-            root, batch_size, eval_batch_size, num_workers, augmentation, seed, generate
-        )
-        self.flow_method = flow_method
-        self.num_points = num_points
-        self.train_pairs = [tuple(p) for p in train_pairs]
-        self.test_pairs = [tuple(p) for p in test_pairs]
-        self.decentralize = decentralize
+    dataset_class = OGCDRDataset
 
     def is_present(self) -> bool:
         return all((self.root / "data" / f"{split}.lst").is_file() for split in SPLITS)
-
-    def make_dataset(self, split: str, augmentation: Augmentation | None) -> OGCDRDataset:
-        return OGCDRDataset(
-            self.root,
-            split,
-            augmentation,
-            self.seed,
-            self.flow_method,
-            self.num_points,
-            self.test_pairs if split == "test" else self.train_pairs,
-            self.decentralize,
-        )

@@ -21,11 +21,11 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import open3d as o3d
 import trimesh
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
@@ -33,6 +33,7 @@ from scipy.spatial.transform import Rotation
 from multibody.data.flow_preds import DEFAULT_VIEW_SEL, write_scene_flows, write_view_sel
 from multibody.data.furniture import random_furniture
 from multibody.data.ogc import pose_flow
+from multibody.data.synthesis import downsample_indices, imperfect_flow, raycasting_scene
 
 #: OGC's object size range (largest extent) per number of objects in the room.
 SCALE_RANGES: dict[int, tuple[float, float]] = {
@@ -65,58 +66,6 @@ class Room:
     def world_meshes(self, frame: int) -> list[trimesh.Trimesh]:
         poses = self.poses[frame]
         return [m.copy().apply_transform(p) for m, p in zip(self.meshes, poses, strict=True)]
-
-
-def downsample_indices(points: np.ndarray, m: int, rng: np.random.Generator) -> np.ndarray:
-    """Indices (m,) of a farthest point sample of points (N, 3) starting at index 0.
-
-    With fewer than ``m`` points, all are kept and the rest drawn again at random
-    (duplicates), so every frame has exactly ``m`` points.
-    """
-    n = len(points)
-    if n < m:
-        return np.concatenate([np.arange(n), rng.choice(n, m - n)])
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
-    # open3d's FPS returns points only; the index rides along in the colour channel (exact in
-    # float64) to recover which points were picked.
-    ids = np.zeros((n, 3))
-    ids[:, 0] = np.arange(n)
-    cloud.colors = o3d.utility.Vector3dVector(ids)
-    picked = cloud.farthest_point_down_sample(m)
-    return np.asarray(picked.colors)[:, 0].round().astype(np.int64)
-
-
-def imperfect_flow(
-    points: np.ndarray,
-    flow: np.ndarray,
-    rng: np.random.Generator,
-    smooth_error: float = 0.01,
-    smooth_length: float = 0.3,
-    jitter: float = 0.003,
-    outlier_fraction: float = 0.03,
-    outlier_scale: float = 0.05,
-    num_waves: int = 8,
-) -> np.ndarray:
-    """GT flow corrupted the way an unsupervised estimator errs. points, flow: (N, 3) -> (N, 3).
-
-    Adds a spatially smooth error field (random Fourier features with wavelength about
-    ``smooth_length``, RMS norm ``smooth_error``), isotropic Gaussian jitter (std ``jitter``
-    per axis) and, for ``outlier_fraction`` of the points, a random vector of norm
-    ``outlier_scale`` times U(0.5, 1.5). Defaults suit rooms (flow ~0.02-0.1).
-    """
-    # Per-axis std 2 pi / (L sqrt 3) gives wave vectors of typical norm 2 pi / L.
-    freqs = rng.normal(0.0, 2 * np.pi / (smooth_length * np.sqrt(3)), size=(num_waves, 3))
-    phases = rng.uniform(0, 2 * np.pi, size=num_waves)
-    amps = rng.normal(size=(num_waves, 3))
-    waves = np.sin(points @ freqs.T + phases)  # (N, W), each of variance 1/2
-    smooth = waves @ amps * (smooth_error / np.sqrt(3 * num_waves / 2))
-    noisy = flow + smooth + rng.normal(0.0, jitter, size=flow.shape)
-    outliers = rng.random(len(flow)) < outlier_fraction
-    directions = rng.normal(size=(int(outliers.sum()), 3))
-    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
-    lengths = outlier_scale * rng.uniform(0.5, 1.5, size=(len(directions), 1))
-    noisy[outliers] += directions * lengths
-    return noisy.astype(np.float32)
 
 
 def _footprint(vertices: np.ndarray, pose: np.ndarray) -> tuple[np.ndarray, float]:
@@ -284,12 +233,7 @@ def render_depth_points(
     height_px: int,
 ) -> np.ndarray:
     """Points (M, 3) a pinhole depth camera at ``eye`` looking at ``center`` (y up) sees."""
-    scene = o3d.t.geometry.RaycastingScene()
-    for mesh in meshes:
-        scene.add_triangles(
-            o3d.core.Tensor(np.asarray(mesh.vertices, dtype=np.float32)),
-            o3d.core.Tensor(np.asarray(mesh.faces, dtype=np.uint32)),
-        )
+    scene = raycasting_scene(meshes)
     rays = scene.create_rays_pinhole(
         fov_deg=fov_deg, center=center.tolist(), eye=eye.tolist(), up=[0.0, 1.0, 0.0],
         width_px=width_px, height_px=height_px,
@@ -361,19 +305,27 @@ def _split_scenes(
     }
 
 
-def _generate(
+def generate(
     out: Path,
     scenes: int,
     seed: int,
-    single_view: bool,
-    num_points: int,
-    dense_points: int,
-    split_fractions: tuple[float, float, float],
-    flow_method: str,
-    flow_noise: Mapping[str, float] | None,
-    room: Mapping[str, Any] | None,
-    camera: Mapping[str, Any] | None,
+    num_points: int = 2048,
+    dense_points: int = 30000,
+    split_fractions: tuple[float, float, float] = (0.75, 0.05, 0.2),
+    flow_method: str = "flowstep3d",
+    flow_noise: Mapping[str, float] | None = None,
+    room: Mapping[str, Any] | None = None,
+    camera: Mapping[str, Any] | None = None,
+    single_view: bool = False,
 ) -> None:
+    """Write ``scenes`` OGC-DR-like rooms under ``out`` (layout of :mod:`multibody.data.ogc`).
+
+    ``flow_noise``: keyword arguments of :func:`imperfect_flow`; ``room``: of :func:`build_room`.
+    ``single_view`` renders the same rooms (same seed) with one depth camera (OGC-DRSV),
+    ``camera`` holding keyword arguments of :func:`sample_single_view` (distance, fov, ...).
+    """
+    if camera is not None and not single_view:
+        raise ValueError("rooms.generate: camera settings need single_view=True")
     data_dir = Path(out) / "data"
     data_dir.mkdir(parents=True, exist_ok=True)
     names = []
@@ -411,44 +363,6 @@ def _generate(
         (data_dir / f"{split}.lst").write_text("\n".join(members))
 
 
-def generate(
-    out: Path,
-    scenes: int,
-    seed: int,
-    num_points: int = 2048,
-    dense_points: int = 30000,
-    split_fractions: tuple[float, float, float] = (0.75, 0.05, 0.2),
-    flow_method: str = "flowstep3d",
-    flow_noise: Mapping[str, float] | None = None,
-    room: Mapping[str, Any] | None = None,
-) -> None:
-    """Write ``scenes`` OGC-DR-like rooms under ``out`` (layout of :mod:`multibody.data.ogc`).
-
-    ``flow_noise``: keyword arguments of :func:`imperfect_flow`; ``room``: of :func:`build_room`.
-    """
-    _generate(
-        out, scenes, seed, False, num_points, dense_points, split_fractions, flow_method,
-        flow_noise, room, None,
-    )
-
-
-def generate_single_view(
-    out: Path,
-    scenes: int,
-    seed: int,
-    num_points: int = 2048,
-    dense_points: int = 30000,
-    split_fractions: tuple[float, float, float] = (0.75, 0.05, 0.2),
-    flow_method: str = "flowstep3d",
-    flow_noise: Mapping[str, float] | None = None,
-    room: Mapping[str, Any] | None = None,
-    camera: Mapping[str, Any] | None = None,
-) -> None:
-    """Write the same rooms as :func:`generate` (same seed) seen by one depth camera (OGC-DRSV).
-
-    ``camera``: keyword arguments of :func:`sample_single_view` (distance, elevation, fov, ...).
-    """
-    _generate(
-        out, scenes, seed, True, num_points, dense_points, split_fractions, flow_method,
-        flow_noise, room, camera,
-    )
+#: The rooms of :func:`generate` (same seed, same scenes) seen by one depth camera (OGC-DRSV);
+#: same options, ``camera`` included.
+generate_single_view = partial(generate, single_view=True)

@@ -34,14 +34,14 @@ from multibody.data.common import (
     DataFormatError,
     PairDataModule,
     PairDataset,
-    PairKey,
     check_labels,
     check_points,
     load_npz,
+    pair_keys,
     require_dir,
     require_file,
 )
-from multibody.data.flow_preds import read_pair_flow
+from multibody.data.flow_preds import SceneFlowPreds
 
 __all__ = ["EVAL_PAIRS", "TRAIN_PAIRS", "SapienDataModule", "SapienDataset", "part_flow"]
 
@@ -111,7 +111,7 @@ def read_meta(folder: Path) -> dict[str, list[int]]:
     return meta
 
 
-class SapienDataset(PairDataset):
+class SapienDataset(SceneFlowPreds, PairDataset):
     """Frame pairs of one split of a MultiBodySync-layout dataset (see module docstring).
 
     ``view_pairs`` overrides the split's default pairs; ``pose_tolerance`` bounds how far a
@@ -135,7 +135,7 @@ class SapienDataset(PairDataset):
             raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
         if num_points < 1:
             raise ValueError(f"num_points must be >= 1, got {num_points}")
-        self.folder = require_dir(Path(root) / subset, LAYOUT_HINT)
+        self.folder = self.flow_root = require_dir(Path(root) / subset, LAYOUT_HINT)
         meta = read_meta(self.folder)
         if split not in meta:
             raise DataFormatError(
@@ -161,7 +161,7 @@ class SapienDataset(PairDataset):
                 f"{self.folder / 'meta.json'} lists {len(absent)} scene(s) of split {split!r} "
                 f"without a file, e.g. {self.scene_path(absent[0])}"
             )
-        self.pairs = [PairKey(s, k, l) for s in scenes for k, l in self.view_pairs]
+        self.pairs = pair_keys(scenes, self.view_pairs)
 
     def scene_path(self, scene: str) -> Path:
         return self.folder / "data" / f"{scene}.npz"
@@ -243,58 +243,23 @@ class SapienDataset(PairDataset):
             "flow": flow.astype(np.float32),
         }
 
-    def precomputed_flow_path(self, index: int, method: str | None = None) -> Path:
-        """``<root>/<subset>/flow_preds/<method>/<scene>.npy`` of pair ``index``."""
-        return (
-            self.folder
-            / "flow_preds"
-            / (method or self.flow_method)
-            / (f"{self.pairs[index].scene}.npy")
-        )
-
-    def load_precomputed_flow(self, index: int, method: str | None = None) -> np.ndarray:
-        """Precomputed flow (N, 3) float32 of pair ``index`` (default method: ``flow_method``)."""
-        key = self.pairs[index]
-        return read_pair_flow(
-            self.folder, method or self.flow_method, key.scene, key.k, key.l, self.num_points
-        )
-
 
 class SapienDataModule(PairDataModule):
-    """DataModule over a MultiBodySync-layout dataset at ``<root>/<subset>``."""
+    """DataModule over a MultiBodySync-layout dataset at ``<root>/<subset>``.
+
+    Options beyond :class:`PairDataModule`'s (``flow_method``, ``num_points``, ...) are those
+    of :class:`SapienDataset`. A generated dataset is written into ``subset``.
+    """
 
     layout_hint = LAYOUT_HINT
+    dataset_class = SapienDataset
 
-    def __init__(
-        self,
-        root: str,
-        subset: str = "mbs-sapien",
-        flow_method: str = "flowstep3d",
-        num_points: int = 512,
-        batch_size: int = 8,
-        eval_batch_size: int | None = None,
-        num_workers: int = 0,
-        augmentation: Augmentation | None = None,
-        seed: int = 0,
-        generate: dict[str, Any] | None = None,
-    ) -> None:
-        super().__init__(
-            root, batch_size, eval_batch_size, num_workers, augmentation, seed, generate
-        )
+    def __init__(self, root: str, subset: str = "mbs-sapien", **options: Any) -> None:
+        super().__init__(root, subset=subset, **options)
         self.subset = subset
-        self.flow_method = flow_method
-        self.num_points = num_points
 
     def is_present(self) -> bool:
         return (self.root / self.subset / "meta.json").is_file()
 
-    def make_dataset(self, split: str, augmentation: Augmentation | None) -> SapienDataset:
-        return SapienDataset(
-            self.root,
-            subset=self.subset,
-            split=split,
-            augmentation=augmentation,
-            seed=self.seed,
-            flow_method=self.flow_method,
-            num_points=self.num_points,
-        )
+    def generator_options(self) -> dict[str, Any]:
+        return {"subset": self.subset}

@@ -24,8 +24,9 @@ import open3d as o3d
 import trimesh
 
 from multibody.data.flow_preds import write_kitti_flows
+from multibody.data.meshes import box
 from multibody.data.ogc import transform_by_label
-from multibody.data.rooms import downsample_indices, imperfect_flow
+from multibody.data.synthesis import downsample_indices, imperfect_flow, raycasting_scene
 
 _SCENE, _SCAN, _FLOW = range(3)
 #: :func:`imperfect_flow` settings that give an EPE3D near FlowStep3D's on KITTI-SF (~0.1 m).
@@ -57,10 +58,6 @@ def _yaw_pose(yaw: float, position: np.ndarray) -> np.ndarray:
     return pose
 
 
-def _box(extents: tuple[float, ...], center: tuple[float, ...]) -> trimesh.Trimesh:
-    return trimesh.creation.box(extents, trimesh.transformations.translation_matrix(center))
-
-
 def make_car(
     rng: np.random.Generator,
     length: tuple[float, float] = (3.8, 5.0),
@@ -75,8 +72,8 @@ def make_car(
     cabin_h = height_ - clearance - body_h
     cabin_len = length_ * rng.uniform(0.45, 0.6)
     parts = [
-        _box((width_, body_h, length_), (0, clearance + body_h / 2, 0)),
-        _box((width_ * 0.9, cabin_h, cabin_len), (0, height_ - cabin_h / 2, -length_ * 0.05)),
+        box((width_, body_h, length_), (0, clearance + body_h / 2, 0)),
+        box((width_ * 0.9, cabin_h, cabin_len), (0, height_ - cabin_h / 2, -length_ * 0.05)),
     ]
     for x in (-width_ / 2, width_ / 2):
         for z in (-length_ * 0.33, length_ * 0.33):
@@ -109,10 +106,10 @@ def _static_world(
             if rng.random() < wall_probability:
                 wall_h = rng.uniform(0.8, 2.0)
                 center = (side * setback, wall_h / 2, z + length / 2)
-                meshes.append(_box((0.3, wall_h, length), center))
+                meshes.append(box((0.3, wall_h, length), center))
             else:
                 center = (side * (setback + depth / 2), height / 2, z + length / 2)
-                meshes.append(_box((depth, height, length), center))
+                meshes.append(box((depth, height, length), center))
             z += length + rng.uniform(0, 6)
         for z in np.arange(z0 + rng.uniform(0, 10), z1, rng.uniform(12, 25)):
             pole_h = rng.uniform(4, 8)
@@ -196,14 +193,8 @@ def lidar_scan(
     ``rings`` elevation angles evenly spread over ``elevation_deg`` (HDL-64-like), azimuths
     every ``azimuth_step_deg`` across the front ``fov_deg``; rays that miss are dropped.
     """
-    rc = o3d.t.geometry.RaycastingScene()
     cars = zip(scene.vehicles, scene.vehicle_poses[0], strict=True)
-    meshes = scene.static + [v.copy().apply_transform(p) for v, p in cars]
-    for mesh in meshes:
-        rc.add_triangles(
-            o3d.core.Tensor(np.asarray(mesh.vertices, dtype=np.float32)),
-            o3d.core.Tensor(np.asarray(mesh.faces, dtype=np.uint32)),
-        )
+    rc = raycasting_scene(scene.static + [v.copy().apply_transform(p) for v, p in cars])
     # Geometry ids follow insertion order: static meshes first, then cars 1..V.
     label_of_geometry = np.concatenate(
         [np.zeros(len(scene.static), np.int64), np.arange(1, len(scene.vehicles) + 1)]

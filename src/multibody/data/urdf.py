@@ -26,10 +26,12 @@ vertices are not finite or whose area is zero is skipped with a warning naming i
 from __future__ import annotations
 
 import argparse
-import json
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import trimesh
@@ -40,12 +42,10 @@ from multibody.data.articulated import (
     DEFAULT_NOISE,
     CameraRig,
     FlowNoise,
-    sample_joint_states,
+    RigidSceneWriter,
     split_counts,
-    write_rigid_scene,
 )
 from multibody.data.common import DataFormatError
-from multibody.data.flow_preds import DEFAULT_VIEW_SEL, write_view_sel
 from multibody.data.meshes import axis_angle
 
 __all__ = ["RigidModel", "convert", "load_model", "main", "resolve_mesh_path"]
@@ -200,8 +200,8 @@ def convert(
     object_size: float = 1.0,
     min_motion: float = 0.15,
     split_fractions: tuple[float, float, float] = (0.7, 0.1, 0.2),
-    camera: CameraRig = DEFAULT_CAMERA,
-    noise: FlowNoise = DEFAULT_NOISE,
+    camera: CameraRig | Mapping[str, Any] = DEFAULT_CAMERA,
+    noise: FlowNoise | Mapping[str, Any] = DEFAULT_NOISE,
     flow_method: str = "flowstep3d",
 ) -> Path:
     """Write ``scenes_per_urdf`` scenes of every URDF under ``<out>/<subset>``; returns it.
@@ -215,10 +215,12 @@ def convert(
         raise ValueError(f"split must be auto, train, val or test, got {split!r}")
     if up not in {"y", "z"}:
         raise ValueError(f"up must be y or z, got {up!r}")
-    if frames < 4 or scenes_per_urdf < 1:
-        raise ValueError(
-            f"need frames >= 4 and scenes_per_urdf >= 1, got {frames}, {scenes_per_urdf}"
-        )
+    if scenes_per_urdf < 1:
+        raise ValueError(f"scenes_per_urdf must be >= 1, got {scenes_per_urdf}")
+    writer = RigidSceneWriter(
+        Path(out) / subset, seed, frames, num_points, min_points_per_part, object_size,
+        min_motion, camera, noise, flow_method,
+    )
     up_rotation = Z_UP_TO_Y_UP if up == "z" else np.eye(4)
     models = [load_model(Path(u)) for u in urdfs]
     if split == "auto":
@@ -226,36 +228,14 @@ def convert(
         splits = [name for name, count in counts.items() for _ in range(count)]
     else:
         splits = [split] * len(models)
-    folder = Path(out) / subset
-    meta: dict[str, list[int]] = {"train": [], "val": [], "test": []}
-    categories: dict[str, str] = {}
-    scene_id = 0
     for model, model_split in zip(models, splits, strict=True):
         # Many-part models get fewer guaranteed points per part, never more than N in all.
         per_part = min(min_points_per_part, num_points // len(model.meshes))
+        poses = partial(model.part_poses, up=up_rotation)
         for _ in range(scenes_per_urdf):
-            rng = np.random.default_rng([seed, scene_id])
-            states = sample_joint_states(model.limits, frames, min_motion, rng)
-            write_rigid_scene(
-                folder,
-                scene_id,
-                model.meshes,
-                model.part_poses(states, up_rotation),
-                rng,
-                num_points=num_points,
-                min_points_per_part=per_part,
-                object_size=object_size,
-                camera=camera,
-                noise=noise,
-                flow_method=flow_method,
-            )
-            meta[model_split].append(scene_id)
-            categories[f"{scene_id:06d}"] = model.name
-            scene_id += 1
-    write_view_sel(folder, flow_method, DEFAULT_VIEW_SEL)
-    (folder / "meta.json").write_text(json.dumps(meta))
-    (folder / "categories.json").write_text(json.dumps(categories, indent=0))
-    return folder
+            rng = writer.scene_rng()
+            writer.add(model_split, model.name, model.meshes, model.limits, poses, rng, per_part)
+    return writer.finish()
 
 
 def main(argv: list[str] | None = None) -> None:
