@@ -11,6 +11,7 @@ import torch
 from multibody.data.common import DataFormatError
 from multibody.data.flow_preds import write_kitti_flows
 from multibody.data.kittisf import KITTISFDataModule, KITTISFDataset
+from tests.data_fixtures import assert_error_names, first_item
 
 N = 48
 TRAIN, VAL = ["000000", "000001"], ["000002", "000003"]
@@ -133,11 +134,9 @@ def _break(root: Path, what: str) -> None:
 )
 def test_bad_input_names_file_and_problem(kitti: Path, what: str, names: list[str]) -> None:
     _break(kitti, what)
-    with pytest.raises(DataFormatError) as err:
-        ds = KITTISFDataset(kitti, "train", num_points=N)
-        ds.load_precomputed_flow(0) if what == "preds" else ds.load_pair(0)
-    for name in names:
-        assert name in str(err.value)
+    assert_error_names(
+        names, lambda: first_item(KITTISFDataset(kitti, "train", num_points=N), what == "preds")
+    )
 
 
 def test_missing_root_and_bad_pairs(tmp_path: Path, kitti: Path) -> None:

@@ -12,6 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from multibody.data.common import Augmentation, DataFormatError
 from multibody.data.ogc import OGCDRDataModule, OGCDRDataset
+from tests.data_fixtures import assert_error_names, first_item
 
 N = 64
 N_OBJ = 3
@@ -189,11 +190,9 @@ def _break(root: Path, what: str) -> None:
 )
 def test_bad_input_names_file_and_problem(ogcdr: Path, what: str, names: list[str]) -> None:
     _break(ogcdr, what)
-    with pytest.raises(DataFormatError) as err:
-        ds = OGCDRDataset(ogcdr, "train", num_points=N)
-        ds.load_precomputed_flow(0) if what == "flow" else ds.load_pair(0)
-    for name in names:
-        assert name in str(err.value)
+    assert_error_names(
+        names, lambda: first_item(OGCDRDataset(ogcdr, "train", num_points=N), what == "flow")
+    )
 
 
 def test_missing_root_names_layout(tmp_path: Path) -> None:

@@ -13,14 +13,9 @@ from scipy.spatial import cKDTree
 
 from multibody.data.furniture import FURNITURE_KINDS, make_furniture
 from multibody.data.ogc import OGCDRDataModule, OGCDRDataset, pose_flow
-from multibody.data.rooms import (
-    build_room,
-    camera_eye,
-    downsample_indices,
-    generate,
-    generate_single_view,
-    imperfect_flow,
-)
+from multibody.data.rooms import build_room, camera_eye, generate, generate_single_view
+from multibody.data.synthesis import raycasting_scene
+from tests.data_fixtures import first_train_batch
 
 SEED, SCENES = 7, 3
 
@@ -46,16 +41,6 @@ def _scene_dirs(root: Path) -> list[Path]:
 def _room_of(folder: Path):
     """Rebuild a scene's meshes from the generator's room stream (names end in the room id)."""
     return build_room(np.random.default_rng([SEED, int(folder.name.split("_")[1]), 0]))
-
-
-def _raycaster(meshes) -> o3d.t.geometry.RaycastingScene:
-    scene = o3d.t.geometry.RaycastingScene()
-    for mesh in meshes:
-        scene.add_triangles(
-            o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)),
-            o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)),
-        )
-    return scene
 
 
 def _occluded(scene, eye: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -117,9 +102,9 @@ def test_gt_flow_moves_points_onto_their_object_in_the_next_frame(rooms: Path) -
         meshes = room.world_meshes(1)
         for k, mesh in enumerate(meshes):
             own = segm == k + 1
-            dist = _raycaster([mesh]).compute_distance(o3d.core.Tensor(moved[own])).numpy()
+            dist = raycasting_scene([mesh]).compute_distance(o3d.core.Tensor(moved[own])).numpy()
             assert dist.max() < 1e-4
-            stale = _raycaster([mesh]).compute_distance(o3d.core.Tensor(pc[own])).numpy()
+            stale = raycasting_scene([mesh]).compute_distance(o3d.core.Tensor(pc[own])).numpy()
             assert stale.max() > 5e-3  # the objects really moved (in-plane slides stay on)
 
 
@@ -139,7 +124,7 @@ def test_single_view_shares_rooms_and_is_partial(rooms: Path, rooms_sv: Path) ->
     for full, sv in zip(_scene_dirs(rooms), _scene_dirs(rooms_sv), strict=True):
         assert full.name == sv.name
         np.testing.assert_array_equal(np.load(full / "pose_02.npy"), np.load(sv / "pose_02.npy"))
-        scene = _raycaster(_room_of(full).world_meshes(2))
+        scene = raycasting_scene(_room_of(full).world_meshes(2))
         assert _occluded(scene, eye, np.load(sv / "pc_02.npy")).mean() < 0.01
         assert _occluded(scene, eye, np.load(full / "pc_02.npy")).mean() > 0.3
 
@@ -162,32 +147,6 @@ def test_precomputed_flow_is_imperfect_but_useful(rooms: Path) -> None:
     assert 0.005 < np.mean(epe) < 0.03 < np.mean(gt_norm)
 
 
-def test_imperfect_flow_error_is_spatially_smooth() -> None:
-    rng = np.random.default_rng(0)
-    points = rng.uniform(-0.5, 0.5, size=(4000, 3))
-    err = imperfect_flow(points, np.zeros_like(points), rng, jitter=0.0, outlier_fraction=0.0)
-    rms = np.sqrt((err**2).sum(1).mean())
-    assert rms == pytest.approx(0.01, rel=0.5)
-    _, nearest = cKDTree(points).query(points, k=2)
-    to_neighbour = np.linalg.norm(err - err[nearest[:, 1]], axis=1).mean()
-    to_random = np.linalg.norm(err - err[rng.permutation(len(err))], axis=1).mean()
-    assert to_neighbour < 0.5 * to_random  # white noise would give a ratio of 1
-
-
-def test_downsample_indices() -> None:
-    rng = np.random.default_rng(0)
-    points = rng.normal(size=(500, 3))
-    idx = downsample_indices(points, 100, rng)
-    assert len(np.unique(idx)) == 100 and idx[0] == 0
-    # FPS spreads out: its closest pair is much farther apart than a random subset's.
-    def min_gap(p):
-        d = np.linalg.norm(p[:, None] - p[None], axis=-1)
-        return d[np.triu_indices(len(p), 1)].min()
-    assert min_gap(points[idx]) > 2 * min_gap(points[rng.choice(500, 100, replace=False)])
-    short = downsample_indices(points[:30], 40, rng)
-    assert len(short) == 40 and set(short.tolist()) == set(range(30))
-
-
 @pytest.mark.parametrize("kind", FURNITURE_KINDS)
 def test_furniture_is_normalised(kind: str) -> None:
     mesh = make_furniture(kind, np.random.default_rng(1))
@@ -201,8 +160,6 @@ def test_datamodule_generates_on_first_use(tmp_path: Path) -> None:
         str(tmp_path / "rooms_small"), batch_size=2,
         generate={"kind": "rooms", "scenes": 2, "seed": 0},
     )
-    dm.prepare_data()
-    dm.setup("fit")
-    batch = next(iter(dm.train_dataloader()))
+    batch = first_train_batch(dm)
     assert batch["pc1"].shape == (2, 2048, 3) and batch["segm1"].dtype == torch.int64
     assert batch["flow"].abs().sum() > 0

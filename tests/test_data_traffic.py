@@ -11,7 +11,9 @@ import torch
 from scipy.spatial import cKDTree
 
 from multibody.data.kittisf import KITTISFDataModule, KITTISFDataset
+from multibody.data.synthesis import raycasting_scene
 from multibody.data.traffic import build_traffic_scene, generate, lidar_scan
+from tests.data_fixtures import first_train_batch
 
 SEED, SCENES = 3, 2
 MOVING = {"ego_speed": (6.0, 10.0), "vehicle_speed": (5.0, 12.0)}
@@ -106,13 +108,8 @@ def test_gt_flow_lands_on_frame2_surfaces(traffic: Path) -> None:
         v.copy().apply_transform(p)
         for v, p in zip(scene.vehicles, scene.vehicle_poses[1], strict=True)
     ]
-    rc = o3d.t.geometry.RaycastingScene()
-    for m in meshes:
-        rc.add_triangles(
-            o3d.core.Tensor(np.asarray(m.vertices, np.float32)),
-            o3d.core.Tensor(np.asarray(m.faces, np.uint32)),
-        )
-    dist = rc.compute_distance(o3d.core.Tensor(world.astype(np.float32))).numpy()
+    query = o3d.core.Tensor(world.astype(np.float32))
+    dist = raycasting_scene(meshes).compute_distance(query).numpy()
     assert dist.max() < 1e-3  # zero flow would leave points up to ~1 m off
 
 
@@ -142,8 +139,6 @@ def test_datamodule_generates_on_first_use(tmp_path: Path) -> None:
         str(tmp_path / "traffic_small"), batch_size=1,
         generate={"kind": "traffic", "scenes": 2, "seed": 0},
     )
-    dm.prepare_data()
-    dm.setup("fit")
-    batch = next(iter(dm.train_dataloader()))
+    batch = first_train_batch(dm)
     assert batch["pc1"].shape == (1, 8192, 3) and batch["flow"].dtype == torch.float32
     assert batch["segm1"].dtype == torch.int64 and batch["frames"].tolist() == [[0, 1]]

@@ -1,0 +1,113 @@
+"""Generator entry point: options forwarded from ``generate:`` blocks, refused when unknown;
+DataModules forward their own options (subset) and refuse unknown dataset options."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hydra.utils import instantiate
+from omegaconf import OmegaConf
+
+from multibody.data.common import PairDataModule
+from multibody.data.generate import generate, generator_options, main
+from multibody.data.kittisf import KITTISFDataModule
+from multibody.data.ogc import OGCDRDataModule
+from multibody.data.rooms import generate_single_view
+from multibody.data.sapien import SapienDataModule, SapienDataset
+from tests.data_fixtures import first_train_batch
+
+#: Flow-estimator settings that leave the simulated estimate equal to the ground truth.
+EXACT_ARTICULATED = {"smooth_sigma": 0, "smooth_relative": 0, "jitter_sigma": 0,
+                     "outlier_fraction": 0}
+EXACT_ROOMS = {"smooth_error": 0.0, "jitter": 0.0, "outlier_fraction": 0.0}
+
+
+def test_options_reach_the_generator(tmp_path: Path) -> None:
+    generate(
+        "articulated", tmp_path, 2, 0, num_points=64, subset="mbs-shapepart",
+        noise=EXACT_ARTICULATED, camera={"distance": [3.0, 3.0]},
+    )
+    assert not (tmp_path / "mbs-sapien").exists()
+    ds = SapienDataset(tmp_path, subset="mbs-shapepart", split="train", num_points=64)
+    for index in range(len(ds)):
+        np.testing.assert_allclose(
+            ds.load_precomputed_flow(index), ds.load_pair(index)["flow"], atol=1e-6
+        )
+    cams = ds.load_scene(ds.pairs[0].scene)["cam"]
+    np.testing.assert_allclose(np.linalg.norm(cams[:, :3, 3], axis=1), 3.0)
+
+
+def test_unknown_options_are_named_before_anything_is_written(tmp_path: Path) -> None:
+    with pytest.raises(TypeError, match=r"'articulated'.*\['num_pointz'\]") as err:
+        generate("articulated", tmp_path / "x", 1, 0, num_pointz=64)
+    assert "num_points" in str(err.value)  # the message lists what it takes
+    assert not (tmp_path / "x").exists()
+    assert "camera" in generator_options(generate_single_view)
+    with pytest.raises(ValueError, match="single_view"):
+        generate("rooms", tmp_path / "y", 1, 0, camera={"fov_deg": 50.0})
+    assert not (tmp_path / "y").exists()
+
+
+def test_config_generate_block_forwards_nested_keys(tmp_path: Path) -> None:
+    cfg = OmegaConf.create(
+        {
+            "_target_": "multibody.data.ogc.OGCDRDataModule",
+            "root": str(tmp_path / "rooms"),
+            "num_points": 128,
+            "batch_size": 1,
+            "generate": {
+                "kind": "rooms", "scenes": 1, "seed": 0, "num_points": 128,
+                "dense_points": 1500, "flow_noise": EXACT_ROOMS,
+            },
+        }
+    )
+    dm = instantiate(cfg)
+    assert isinstance(dm, OGCDRDataModule) and dm.generate["flow_noise"] == EXACT_ROOMS
+    batch = first_train_batch(dm)
+    assert batch["pc1"].shape == (1, 128, 3)
+    ds = dm.dataset("train")
+    for index in range(len(ds)):
+        np.testing.assert_array_equal(ds.load_precomputed_flow(index), ds.load_pair(index)["flow"])
+
+
+def test_sapien_subset_reaches_the_generator(tmp_path: Path) -> None:
+    dm = SapienDataModule(
+        str(tmp_path), subset="mbs-shapepart", num_points=64, batch_size=2,
+        generate={"kind": "articulated", "scenes": 3, "seed": 0, "num_points": 64},
+    )
+    assert not dm.is_present()
+    batch = first_train_batch(dm)
+    assert dm.is_present() and (tmp_path / "mbs-shapepart" / "meta.json").is_file()
+    assert not (tmp_path / "mbs-sapien").exists()
+    assert batch["pc1"].shape == (2, 64, 3)
+    clash = SapienDataModule(
+        str(tmp_path / "other"), subset="mbs-shapepart",
+        generate={"kind": "articulated", "scenes": 1, "seed": 0, "subset": "mbs-sapien"},
+    )
+    with pytest.raises(ValueError, match=r"subset='mbs-sapien' \(reads 'mbs-shapepart'\)"):
+        clash.prepare_data()
+
+
+def test_unknown_datamodule_options_are_refused(tmp_path: Path) -> None:
+    with pytest.raises(TypeError, match=r"SapienDataModule.*\['num_pointz'\].*SapienDataset"):
+        SapienDataModule(str(tmp_path), num_pointz=64)
+    with pytest.raises(TypeError, match=r"\['view_pairs'\]"):
+        KITTISFDataModule(str(tmp_path), view_pairs=[(0, 1)])
+    with pytest.raises(TypeError, match="takes no dataset options"):
+        PairDataModule(str(tmp_path), num_points=64)
+    dm = KITTISFDataModule(str(tmp_path), num_points=64, split_files={"train": "a.txt"})
+    assert dm.batch_size == 4 and dm.dataset_options["num_points"] == 64
+    assert not dm.is_present()
+    (tmp_path / "splits").mkdir()
+    (tmp_path / "splits" / "a.txt").write_text("000000")
+    assert dm.is_present()  # the configured split files, not the default ones
+
+
+def test_cli_writes_the_requested_scenes(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    main(["articulated", "--out", str(tmp_path), "--scenes", "2", "--seed", "1"])
+    meta = json.loads((tmp_path / "mbs-sapien" / "meta.json").read_text())
+    assert sorted(meta["train"] + meta["val"] + meta["test"]) == [0, 1]
+    assert "wrote 2 articulated scenes" in capsys.readouterr().out
