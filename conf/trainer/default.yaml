@@ -11,3 +11,4 @@ gradient_clip_val: 1.0
 # lets train.py stop by wall-clock ("DD:HH:MM:SS"), e.g. for the 15-minute demo budget
 max_time: null
 num_sanity_val_steps: 0
+enable_progress_bar: true

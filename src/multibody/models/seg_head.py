@@ -48,6 +48,7 @@ class InvariantSegHead(nn.Module):
         ffn_dim: int = 128,
         dropout: float = 0.0,
         temperature: float = 0.05,
+        norm_eps: float = 1e-5,
     ) -> None:
         super().__init__()
         if invariance not in _INVARIANCE:
@@ -60,6 +61,7 @@ class InvariantSegHead(nn.Module):
         self.level_dims = list(level_dims)
         self.invariance = invariance
         self.temperature = temperature
+        self.norm_eps = norm_eps
         self.register_buffer("anchors", anchors_for(num_anchors), persistent=False)
         # no bias: a constant shift of all anchors' logits cancels in the softmax; a single
         # anchor needs no selection at all
@@ -103,6 +105,10 @@ class InvariantSegHead(nn.Module):
             for i, (xyz, feats) in enumerate(levels)
         ]
         emb = self.embed(torch.cat(u, dim=-1))  # (B, N, E)
+        # Standardise over the points of each cloud: the invariant features share a large
+        # common component (post-activation), which otherwise puts every point in one slot
+        # at initialisation; what segments a cloud is how its points differ.
+        emb = F.instance_norm(emb.transpose(1, 2), eps=self.norm_eps).transpose(1, 2)
         slots = self.decoder(self.slots.expand(points.shape[0], -1, -1).to(emb), emb)
         f = F.normalize(self.point_proj(emb), dim=-1)
         s = F.normalize(self.slot_proj(slots), dim=-1)
