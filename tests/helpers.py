@@ -9,6 +9,9 @@ from hydra.core.global_hydra import GlobalHydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, open_dict
 
+from multibody.data.generate import generate
+from multibody.training.pipeline import run_train
+
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf"
 
@@ -30,3 +33,41 @@ def compose_config(
         cfg.hydra.job.id = "0"
     HydraConfig.instance().set_config(cfg)
     return cfg
+
+
+#: the smallest run that writes real checkpoints: one training step, one validation batch
+TINY_OVERRIDES = [
+    "trainer.max_epochs=1",
+    "+trainer.limit_train_batches=1",
+    "+trainer.limit_val_batches=1",
+    "callbacks.rich_progress_bar=null",
+    "callbacks.model_summary=null",
+    "trainer.enable_progress_bar=false",
+    "dataset.datamodule.batch_size=1",
+    "dataset.datamodule.eval_batch_size=1",
+    "dataset.datamodule.generate.scenes=8",
+    "test=false",
+]
+#: no logger (the pipeline then drops LearningRateMonitor, which needs one)
+NO_LOGGER = ("logger=none",)
+#: the render callback on, every epoch, one validation scene
+RENDER = (
+    "callbacks=[default,render]",
+    "callbacks.render.every_n_epochs=1",
+    "callbacks.render.num_scenes=1",
+    "callbacks.render.dpi=30",
+)
+
+
+def make_data(root: Path) -> Path:
+    """8 generated articulated scenes (15 train / 4 val / 8 test pairs of 512 points)."""
+    return generate("articulated", root / "articulated", scenes=8, seed=0)
+
+
+def train_tiny(out: Path, data: Path, extra: tuple[str, ...] = NO_LOGGER) -> Path:
+    """Run :data:`TINY_OVERRIDES` + ``extra`` and return the run's output directory."""
+    cfg = compose_config(
+        [*TINY_OVERRIDES, f"dataset.datamodule.root={data}", *extra], out, data_dir=data
+    )
+    run_train(cfg)
+    return Path(cfg.paths.output_dir)

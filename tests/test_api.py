@@ -9,7 +9,6 @@ import pytest
 import multibody
 from multibody.api import Segmenter, check_cloud_pair
 from multibody.export import export
-from tests.test_export import tiny_run  # noqa: F401 (module-scoped fixture)
 
 N = 48
 
@@ -99,8 +98,7 @@ def test_nan_points_are_located():
 
 def test_import_multibody_stays_light():
     code = (
-        "import sys, multibody; assert 'torch' not in sys.modules; "
-        "print(callable(multibody.load))"
+        "import sys, multibody; assert 'torch' not in sys.modules; print(callable(multibody.load))"
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr

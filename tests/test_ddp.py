@@ -4,8 +4,8 @@ testing a checkpoint gives the single-process metrics.
 The DDP part runs as ``python -m tests.test_ddp OUT DATA`` in a subprocess (Lightning's
 ``strategy=ddp`` re-launches that command for rank 1), so both ranks share one process group
 for fit and every test below; rank 0 writes ``OUT/ddp.json``. The test set of 8 pairs splits
-evenly over 2 ranks; a 7-pair test set shows what Lightning's padding DistributedSampler does
-(rank 1 evaluates a duplicate of pair 0) against an unpadded sampler.
+evenly over 2 ranks; on a 7-pair test set Lightning's default DistributedSampler would make
+rank 1 evaluate a duplicate of pair 0, so the DataModules evaluate with an unrepeated sampler.
 """
 
 import json
@@ -16,19 +16,20 @@ from pathlib import Path
 import pytest
 import torch
 import torch.distributed as dist
-from lightning.pytorch.overrides.distributed import UnrepeatedDistributedSampler
 from torch.utils.data import DataLoader
 
 from multibody.metrics import SegmentationMetrics
 from multibody.training.pipeline import build, prepare
-from tests.helpers import ROOT, compose_config
-from tests.test_export import NO_LOGGER, RENDER, TINY_OVERRIDES, make_data
+from tests.helpers import NO_LOGGER, RENDER, ROOT, TINY_OVERRIDES, compose_config, make_data
 
 ODD_PAIRS = 7
 EVAL_BATCH = 2
 # the render callback runs the network on rank 0 only: it must not stall rank 1
 DDP = [
-    "trainer=ddp", "trainer.devices=2", "extras.num_threads=1", "extras.print_config=false",
+    "trainer=ddp",
+    "trainer.devices=2",
+    "extras.num_threads=1",
+    "extras.print_config=false",
     *RENDER,
 ]
 
@@ -109,16 +110,10 @@ def ddp_main(out: Path, data: Path) -> None:
     report["even"] = checkpoint_metrics(trainer, model, ckpt, datamodule=datamodule)
     test_set = datamodule.dataset("test")
     test_set.pairs = test_set.pairs[:ODD_PAIRS]
-    report["odd_padded"] = checkpoint_metrics(trainer, model, ckpt, datamodule=datamodule)
-    report["odd_padded_frames"] = evaluated_frames(trainer)
-    sampler = UnrepeatedDistributedSampler(
-        test_set, num_replicas=trainer.world_size, rank=trainer.global_rank, shuffle=False
-    )
-    loader = DataLoader(test_set, batch_size=EVAL_BATCH, sampler=sampler)
-    report["odd_unpadded"] = checkpoint_metrics(trainer, model, ckpt, dataloaders=loader)
-    report["odd_unpadded_frames"] = evaluated_frames(trainer)
+    report["odd"] = checkpoint_metrics(trainer, model, ckpt, datamodule=datamodule)
+    report["odd_frames"] = evaluated_frames(trainer)
     # uneven shares (4 + 3 frames): the cat-reduced states gather unequal lengths
-    report["oracle_odd"] = oracle_segmentation(loader)
+    report["oracle_odd"] = oracle_segmentation(datamodule.test_dataloader())
     if trainer.is_global_zero:
         (out / "ddp.json").write_text(json.dumps(report, indent=2))
 
@@ -130,7 +125,10 @@ def ddp_run(tmp_path_factory) -> tuple[Path, Path, dict]:
     out = root / "run"
     result = subprocess.run(
         [sys.executable, "-m", "tests.test_ddp", str(out), str(data)],
-        cwd=ROOT, capture_output=True, text=True, timeout=300,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-5000:]
     return out, data, json.loads((out / "ddp.json").read_text())
@@ -142,8 +140,9 @@ def single_process_metrics(out: Path, data: Path, pairs: int | None) -> dict[str
     if pairs is not None:
         test_set = datamodule.dataset("test")
         test_set.pairs = test_set.pairs[:pairs]
-    return checkpoint_metrics(trainer, model, out / "out" / "checkpoints" / "last.ckpt",
-                        datamodule=datamodule)
+    return checkpoint_metrics(
+        trainer, model, out / "out" / "checkpoints" / "last.ckpt", datamodule=datamodule
+    )
 
 
 def assert_same_metrics(got: dict, want: dict) -> None:
@@ -176,15 +175,10 @@ def test_segmentation_metrics_gather_uneven_ranks(ddp_run):
     assert_same_metrics(report["oracle_odd"], single)
 
 
-def test_padding_sampler_duplicates_a_frame_and_unpadded_sampler_matches(ddp_run):
+def test_odd_test_set_is_not_padded_and_matches_single_process(ddp_run):
     out, data, report = ddp_run
-    single = single_process_metrics(out, data, ODD_PAIRS)
-    assert report["odd_padded_frames"] == ODD_PAIRS + 1  # pair 0 evaluated twice
-    assert report["odd_unpadded_frames"] == ODD_PAIRS
-    assert_same_metrics(report["odd_unpadded"], single)
-    # the duplicated frame moves the pooled metrics away from the single-process values
-    changed = [k for k in single if report["odd_padded"][k] != pytest.approx(single[k], rel=1e-5)]
-    assert changed, "padding was expected to change the metrics"
+    assert report["odd_frames"] == ODD_PAIRS  # no frame evaluated twice
+    assert_same_metrics(report["odd"], single_process_metrics(out, data, ODD_PAIRS))
 
 
 if __name__ == "__main__":

@@ -3,13 +3,10 @@
 ``tiny_run`` (a one-step training run on generated data) is shared with test_api / test_viz.
 """
 
-from pathlib import Path
-
 import pytest
 import torch
 from hydra.utils import instantiate
 
-from multibody.data.generate import generate
 from multibody.export import (
     EXPORT_FORMAT,
     export,
@@ -18,51 +15,7 @@ from multibody.export import (
     read_checkpoint,
     resolve_checkpoint,
 )
-from multibody.training.pipeline import run_train
-from tests.helpers import compose_config
-
-#: the smallest run that writes real checkpoints: one training step, one validation batch
-TINY_OVERRIDES = [
-    "trainer.max_epochs=1",
-    "+trainer.limit_train_batches=1",
-    "+trainer.limit_val_batches=1",
-    "callbacks.rich_progress_bar=null",
-    "callbacks.model_summary=null",
-    "trainer.enable_progress_bar=false",
-    "dataset.datamodule.batch_size=1",
-    "dataset.datamodule.eval_batch_size=1",
-    "dataset.datamodule.generate.scenes=8",
-    "test=false",
-]
-#: no logger (LearningRateMonitor refuses to run without one)
-NO_LOGGER = ("logger=none", "callbacks.learning_rate_monitor=null")
-#: the render callback on, every epoch, one validation scene
-RENDER = (
-    "callbacks=[default,render]",
-    "callbacks.render.every_n_epochs=1",
-    "callbacks.render.num_scenes=1",
-    "callbacks.render.dpi=30",
-)
-
-
-def make_data(root: Path) -> Path:
-    """8 generated articulated scenes (15 train / 4 val / 8 test pairs of 512 points)."""
-    return generate("articulated", root / "articulated", scenes=8, seed=0)
-
-
-def train_tiny(out: Path, data: Path, extra: tuple[str, ...] = NO_LOGGER) -> Path:
-    """Run :data:`TINY_OVERRIDES` + ``extra`` and return the run's output directory."""
-    cfg = compose_config(
-        [*TINY_OVERRIDES, f"dataset.datamodule.root={data}", *extra], out, data_dir=data
-    )
-    run_train(cfg)
-    return Path(cfg.paths.output_dir)
-
-
-@pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory) -> Path:
-    root = tmp_path_factory.mktemp("tiny_run")
-    return train_tiny(root, make_data(root))
+from tests.helpers import NO_LOGGER, TINY_OVERRIDES, compose_config
 
 
 def pair_batch(n: int = 64, b: int = 2) -> tuple[torch.Tensor, torch.Tensor]:

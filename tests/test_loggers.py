@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from tests.test_export import RENDER, make_data, train_tiny
+from tests.helpers import RENDER, make_data, train_tiny
 
 
 @pytest.fixture(scope="module")

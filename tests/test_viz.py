@@ -22,7 +22,6 @@ from multibody.viz import (
 from multibody.viz.callback import first_pair_of_scenes, object3d_array
 from multibody.viz.cli import main, visualise_scene
 from multibody.viz.render import compress_labels, figure_to_array
-from tests.test_export import tiny_run  # noqa: F401 (module-scoped fixture)
 
 
 def random_rotation(rng) -> np.ndarray:
@@ -37,8 +36,14 @@ def make_view(n: int = 60, slots: int = 4, seed: int = 0) -> PairView:
     pred = rng.integers(0, slots, n)
     pc1 = rng.standard_normal((n, 3))
     return PairView(
-        name="scene_0-1", pc1=pc1, pc2=pc1 + 0.1, pred1=pred, pred2=pred[::-1].copy(),
-        gt1=gt, gt2=gt, rot=np.stack([random_rotation(rng) for _ in range(slots)]),
+        name="scene_0-1",
+        pc1=pc1,
+        pc2=pc1 + 0.1,
+        pred1=pred,
+        pred2=pred[::-1].copy(),
+        gt1=gt,
+        gt2=gt,
+        rot=np.stack([random_rotation(rng) for _ in range(slots)]),
         trans=rng.standard_normal((slots, 3)),
     )
 
@@ -122,8 +127,10 @@ def test_save_view_writes_png_and_four_plys(tmp_path):
     fig, paths = save_view(make_view(), tmp_path, RenderStyle(dpi=30), ply=True)
     assert [p.name for p in paths] == [
         "scene_0-1.png",
-        "scene_0-1_frame1_pred.ply", "scene_0-1_frame1_gt.ply",
-        "scene_0-1_frame2_pred.ply", "scene_0-1_frame2_gt.ply",
+        "scene_0-1_frame1_pred.ply",
+        "scene_0-1_frame1_gt.ply",
+        "scene_0-1_frame2_pred.ply",
+        "scene_0-1_frame2_gt.ply",
     ]
     assert paths[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert figure_to_array(fig).shape[:2] == (240, 240)

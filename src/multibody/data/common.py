@@ -26,6 +26,8 @@ from typing import Any
 import lightning as L
 import numpy as np
 import torch
+import torch.distributed as dist
+from lightning.pytorch.overrides.distributed import UnrepeatedDistributedSampler
 from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader, Dataset
 
@@ -391,10 +393,17 @@ class PairDataModule(L.LightningDataModule):
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
         ds = self.dataset(split)
         gen = torch.Generator().manual_seed(self.seed)
+        sampler = None
+        if split != "train" and dist.is_available() and dist.is_initialized():
+            # Lightning's default DistributedSampler pads the last rank with repeated pairs,
+            # which would count those frames twice in the metrics; training keeps the padding
+            # because FlowMemory.write needs equal batch counts on every rank.
+            sampler = UnrepeatedDistributedSampler(ds, shuffle=False)
         return DataLoader(
             ds,
             batch_size=self.batch_size if split == "train" else self.eval_batch_size,
-            shuffle=shuffle,
+            shuffle=shuffle if sampler is None else False,
+            sampler=sampler,
             num_workers=self.num_workers,
             persistent_workers=self.num_workers > 0,
             generator=gen,
