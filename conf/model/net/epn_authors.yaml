@@ -3,6 +3,8 @@
 # ~22 GFLOP per 512-point frame, far over the paper's budget. Still different from the
 # release: nearest-first ball query, no FPS origin skip, our heads.
 _target_: multibody.models.MultibodyNet
+# the motion losses train the motion head only (see MultibodyNet)
+detach_motion_inputs: true
 backbone:
   _target_: multibody.models.EPNBackbone
   radius: ${dataset.scale.radius}

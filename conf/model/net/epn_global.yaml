@@ -1,6 +1,8 @@
 # Ablation (Table 1 row 2): the budget EPN (epn.yaml) with one global anchor selection per
 # cloud instead of point-level invariance; everything else identical.
 _target_: multibody.models.MultibodyNet
+# the motion losses train the motion head only (see MultibodyNet)
+detach_motion_inputs: true
 backbone:
   _target_: multibody.models.EPNBackbone
   radius: ${dataset.scale.radius}

@@ -2,6 +2,8 @@
 # (A = 1, kernel not rotated, centred coordinates as input features) and the same heads; the
 # motion head regresses a quaternion. Wider than the EPN, which pays for 60 anchors.
 _target_: multibody.models.MultibodyNet
+# the motion losses train the motion head only (see MultibodyNet)
+detach_motion_inputs: true
 backbone:
   _target_: multibody.models.PointConvBackbone
   radius: ${dataset.scale.radius}

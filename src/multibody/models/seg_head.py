@@ -49,6 +49,7 @@ class InvariantSegHead(nn.Module):
         dropout: float = 0.0,
         temperature: float = 0.05,
         norm_eps: float = 1e-5,
+        position_encoding: bool = True,
     ) -> None:
         super().__init__()
         if invariance not in _INVARIANCE:
@@ -62,6 +63,7 @@ class InvariantSegHead(nn.Module):
         self.invariance = invariance
         self.temperature = temperature
         self.norm_eps = norm_eps
+        self.position_encoding = position_encoding
         self.register_buffer("anchors", anchors_for(num_anchors), persistent=False)
         # no bias: a constant shift of all anchors' logits cancels in the softmax; a single
         # anchor needs no selection at all
@@ -69,7 +71,9 @@ class InvariantSegHead(nn.Module):
             nn.Linear(c + 3, 1, bias=False) for c in self.level_dims if num_anchors > 1
         )
         self.embed = nn.Sequential(
-            nn.Linear(sum(self.level_dims), embed_dim), nn.ReLU(), nn.Linear(embed_dim, embed_dim)
+            nn.Linear(sum(self.level_dims) + 3 * position_encoding, embed_dim),
+            nn.ReLU(),
+            nn.Linear(embed_dim, embed_dim),
         )
         self.slots = nn.Parameter(torch.randn(num_slots, embed_dim) * embed_dim**-0.5)
         layer = nn.TransformerDecoderLayer(
@@ -79,18 +83,42 @@ class InvariantSegHead(nn.Module):
         self.point_proj = nn.Linear(embed_dim, embed_dim)
         self.slot_proj = nn.Linear(embed_dim, embed_dim)
 
+    def selection_logits(self, level: int, xyz: torch.Tensor, feats: torch.Tensor) -> torch.Tensor:
+        """Anchor selection logits (B, P, A) of one level from [theta_a, R_a^T (x - mean x)]."""
+        rel = rotated_centered_xyz(xyz, self.anchors)  # (B, P, A, 3)
+        return self.selectors[level](torch.cat([feats, rel], dim=-1)).squeeze(-1)
+
     def invariant_features(
         self, level: int, xyz: torch.Tensor, feats: torch.Tensor
     ) -> torch.Tensor:
         """u = sum_a softmax_a(logit) theta_a. xyz: (B, P, 3), feats: (B, P, A, C) -> (B, P, C)."""
         if not self.selectors:
             return feats[:, :, 0]
-        rel = rotated_centered_xyz(xyz, self.anchors)  # (B, P, A, 3)
-        logits = self.selectors[level](torch.cat([feats, rel], dim=-1)).squeeze(-1)  # (B, P, A)
+        logits = self.selection_logits(level, xyz, feats)
         if self.invariance == "global":
             logits = logits.mean(dim=1, keepdim=True)
         w = logits.softmax(dim=-1)  # (B, P or 1, A)
         return (w.expand(*feats.shape[:3]).unsqueeze(-2) @ feats).squeeze(-2)
+
+    def canonical_positions(
+        self, points: torch.Tensor, levels: Sequence[tuple[torch.Tensor, torch.Tensor]]
+    ) -> torch.Tensor:
+        """Each input point's position in one cloud-level canonical frame, (B, N, 3).
+
+        The frame is the softmax mix over anchors of the point-mean selection logits of the
+        coarsest level: sum_a w_a R_a^T (x - mean x). Rotating the input by an anchor permutes
+        w and R_a^T x alike, so this is invariant, yet it tells the head where a point lies
+        in the object, which local invariant features alone cannot (parts of one object often
+        share local shape). With one anchor it is the centred input (not invariant, as the
+        non-equivariant backbone it serves).
+        """
+        centered = points - points.mean(dim=1, keepdim=True)
+        if not self.selectors:
+            return centered
+        xyz, feats = levels[-1]
+        w = self.selection_logits(len(levels) - 1, xyz, feats).mean(dim=1).softmax(dim=-1)
+        frame = torch.einsum("ba,aij->bij", w, self.anchors.to(points))  # mix of R_a
+        return centered @ frame
 
     def forward(
         self, points: torch.Tensor, levels: Sequence[tuple[torch.Tensor, torch.Tensor]]
@@ -104,6 +132,8 @@ class InvariantSegHead(nn.Module):
             three_nn_interpolate(points, xyz, self.invariant_features(i, xyz, feats))
             for i, (xyz, feats) in enumerate(levels)
         ]
+        if self.position_encoding:
+            u.append(self.canonical_positions(points, levels))
         emb = self.embed(torch.cat(u, dim=-1))  # (B, N, E)
         # Standardise over the points of each cloud: the invariant features share a large
         # common component (post-activation), which otherwise puts every point in one slot

@@ -1,0 +1,87 @@
+"""The train/eval pipeline end to end on tiny generated data, and its errors."""
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from multibody.data.common import DataFormatError
+from multibody.training.pipeline import run_eval, run_train
+from tests.helpers import compose_config, make_data
+
+EVAL_FAST = ["trainer.enable_progress_bar=false", "extras.print_config=false"]
+FAST = ["callbacks.rich_progress_bar=null", "callbacks.model_summary=null", *EVAL_FAST]
+
+
+@pytest.mark.parametrize("dataset", ["sapien", "ogc_dr", "ogc_drsv", "kittisf"])
+def test_missing_dataset_path_names_the_expected_layout(dataset, tmp_path):
+    missing = tmp_path / "nowhere"
+    cfg = compose_config(
+        [f"dataset={dataset}", f"dataset.datamodule.root={missing}", *FAST], tmp_path
+    )
+    with pytest.raises(DataFormatError, match="expected layout") as err:
+        run_train(cfg)
+    assert str(missing) in str(err.value)
+
+
+def test_train_refuses_a_baseline_and_eval_needs_a_checkpoint(tmp_path):
+    with pytest.raises(ValueError, match="eval.py model=dbscan"):
+        run_train(compose_config(["model=dbscan", *FAST], tmp_path))
+    data = make_data(tmp_path)
+    cfg = compose_config(
+        [f"dataset.datamodule.root={data}", *EVAL_FAST], tmp_path, "eval", data_dir=data
+    )
+    with pytest.raises(ValueError, match="ckpt_path"):
+        run_eval(cfg)
+
+
+def test_eval_runs_a_baseline_and_writes_metrics(tmp_path):
+    data = make_data(tmp_path)
+    cfg = compose_config(
+        ["model=dbscan", f"dataset.datamodule.root={data}", *EVAL_FAST], tmp_path, "eval",
+        data_dir=data,
+    )
+    results = run_eval(cfg)
+    written = json.loads((Path(cfg.paths.output_dir) / "metrics.json").read_text())
+    assert written == pytest.approx(results)
+    for key in ("AP", "PQ", "F1", "Pre", "Rec", "mIoU", "RI"):
+        assert 0.0 <= written[key] <= 1.0
+    assert written["EPE3D"] > 0  # the noisy cold-start flow it clustered
+
+
+def read_epoch_losses(run_dir: Path) -> list[float]:
+    rows = csv.DictReader(open(next(run_dir.glob("csv/version_0/metrics.csv"))))
+    return [float(r["train/loss_epoch"]) for r in rows if r.get("train/loss_epoch")]
+
+
+@pytest.mark.slow
+def test_tiny_unsupervised_run_lowers_the_loss_and_raises_ap(tmp_path):
+    """The default model on 24 generated articulated scenes, 6 epochs on 2 CPU cores.
+
+    Measured (test split = unseen categories): AP 0.0 -> 0.005, PQ 0.0 -> 0.020,
+    mIoU 0.225 -> 0.310, RI 0.498 -> 0.529. Small, because so is the model's transfer to
+    unseen categories for now (docs/results.md), but each moves only if training works.
+    """
+    data = tmp_path / "articulated"
+    common = [
+        f"dataset.datamodule.root={data}",
+        "dataset.datamodule.generate.scenes=24",
+        "model.module.optimizer.lr=1e-3",
+        *FAST,
+    ]
+    untrained = run_train(compose_config([*common, "train=false"], tmp_path / "before"))
+    cfg = compose_config([*common, "trainer.max_epochs=6"], tmp_path / "after")
+    trained = run_train(cfg)
+    out = Path(cfg.paths.output_dir)
+    assert (out / "checkpoints" / "last.ckpt").is_file()
+    assert set(json.loads((out / "metrics.json").read_text())) >= {
+        "AP", "PQ", "F1", "Pre", "Rec", "mIoU", "RI", "EPE3D", "train_seconds"
+    }
+    losses = read_epoch_losses(out)
+    assert len(losses) == 6 and losses[-1] < losses[0]
+    before_after = {k: (untrained[k], trained[k]) for k in ("AP", "PQ", "mIoU", "RI")}
+    assert trained["AP"] > untrained["AP"], before_after
+    assert trained["PQ"] > untrained["PQ"], before_after
+    assert trained["mIoU"] > untrained["mIoU"] + 0.05, before_after
+    assert trained["RI"] > untrained["RI"], before_after
