@@ -59,9 +59,8 @@ def read_epoch_losses(run_dir: Path) -> list[float]:
 def test_tiny_unsupervised_run_lowers_the_loss_and_raises_ap(tmp_path):
     """The default model on 24 generated articulated scenes, 6 epochs on 2 CPU cores.
 
-    Measured (test split = unseen categories): AP 0.0 -> 0.005, PQ 0.0 -> 0.020,
-    mIoU 0.225 -> 0.310, RI 0.498 -> 0.529. Small, because so is the model's transfer to
-    unseen categories for now (docs/results.md), but each moves only if training works.
+    Measured (test split = unseen categories, deterministic on CPU): AP 0.000 -> 0.245,
+    PQ 0.000 -> 0.112, mIoU 0.225 -> 0.335, RI 0.498 -> 0.615.
     """
     data = tmp_path / "articulated"
     common = [
@@ -81,7 +80,7 @@ def test_tiny_unsupervised_run_lowers_the_loss_and_raises_ap(tmp_path):
     losses = read_epoch_losses(out)
     assert len(losses) == 6 and losses[-1] < losses[0]
     before_after = {k: (untrained[k], trained[k]) for k in ("AP", "PQ", "mIoU", "RI")}
-    assert trained["AP"] > untrained["AP"], before_after
-    assert trained["PQ"] > untrained["PQ"], before_after
+    assert trained["AP"] > untrained["AP"] + 0.1, before_after
+    assert trained["PQ"] > untrained["PQ"] + 0.05, before_after
     assert trained["mIoU"] > untrained["mIoU"] + 0.05, before_after
-    assert trained["RI"] > untrained["RI"], before_after
+    assert trained["RI"] > untrained["RI"] + 0.05, before_after

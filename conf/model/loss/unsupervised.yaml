@@ -3,7 +3,9 @@
 # classification term over the 60 candidate rotations).
 _target_: multibody.training.UnsupervisedLoss
 seg_weight: 10.0
-smooth_weight: 0.1
+# OGC and the authors use 0.1; on our generated data 0.1 turns the masks uniform within 25
+# steps (AP 0) while 0.01 trains (docs/results.md, "What we measured while tuning")
+smooth_weight: 0.01
 smooth:
   _target_: multibody.training.SmoothnessConfig
   knn: ${dataset.scale.smooth_knn}
