@@ -130,6 +130,10 @@ class OnlineFlowUpdate(L.Callback):
             outputs["flow"], batch["pc1"], outputs["masks1"], rot, trans, self.alpha, self.hard
         )
         memory.write(batch["pair_index"], new.detach(), batch["aug_rot"])
+        # monitoring only: how far the memory drifts from the true flow (never in the loss)
+        epe = (new - batch["flow"]).norm(dim=-1).mean()
+        pl_module.log("train/memory_EPE3D", epe, on_step=False, on_epoch=True,
+                      batch_size=new.shape[0])
 
 
 class ConsensusReweighting(L.Callback):
