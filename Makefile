@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 export PYTHONHASHSEED := 0
 
-.PHONY: install data train test bench lint reproduce-small reproduce clean
+.PHONY: install data train test bench lint baselines clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -17,7 +17,7 @@ data: install
 	$(BIN)/python -m multibody.data.generate articulated --out data/articulated_small --scenes 120 --seed 0
 
 train: install
-	$(BIN)/python train.py
+	$(BIN)/python train.py experiment=demo
 
 test:
 	$(BIN)/python -m pytest -q
@@ -26,6 +26,10 @@ bench:
 	$(BIN)/python benchmarks/complexity.py
 	$(BIN)/python benchmarks/throughput.py
 	$(BIN)/python benchmarks/generate_speed.py
+	$(BIN)/python benchmarks/generate_speed_scenes.py
+
+baselines: install
+	bash scripts/baselines.sh
 
 lint:
 	$(BIN)/ruff check src tests benchmarks train.py eval.py

@@ -84,3 +84,44 @@ def test_tiny_unsupervised_run_lowers_the_loss_and_raises_ap(tmp_path):
     assert trained["PQ"] > untrained["PQ"] + 0.05, before_after
     assert trained["mIoU"] > untrained["mIoU"] + 0.05, before_after
     assert trained["RI"] > untrained["RI"] + 0.05, before_after
+
+
+def test_eval_tests_a_checkpoint(tiny_run, tmp_path):
+    data = tiny_run.parent / "articulated"
+    ckpt = tiny_run / "checkpoints" / "last.ckpt"
+    cfg = compose_config(
+        [f"ckpt_path={ckpt}", f"dataset.datamodule.root={data}", *EVAL_FAST],
+        tmp_path, "eval", data_dir=data,
+    )
+    results = run_eval(cfg)
+    assert json.loads((Path(cfg.paths.output_dir) / "metrics.json").read_text()) == (
+        pytest.approx(results)
+    )
+    assert 0.0 <= results["AP"] <= 1.0 and results["EPE3D"] > 0
+
+
+@pytest.mark.slow
+def test_multirun_sweep_over_alpha_and_tau_with_the_joblib_launcher(tmp_path):
+    """`python train.py -m model.alpha=... model.tau=...` as the README documents it."""
+    import subprocess
+    import sys
+
+    from tests.helpers import ROOT, TINY_OVERRIDES
+
+    data = make_data(tmp_path)
+    cmd = [
+        sys.executable, "train.py", "-m", "hydra/launcher=joblib_local",
+        "model.alpha=0.5,0.9", "model.tau=1,2",
+        *[o for o in TINY_OVERRIDES if not o.startswith("test=")], "extras.print_config=false",
+        f"dataset.datamodule.root={data}", "logger=none",
+        f"paths.log_dir={tmp_path / 'logs'}",
+    ]
+    result = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-4000:]
+    runs = sorted((tmp_path / "logs" / "train" / "multiruns").glob("*/*/metrics.json"))
+    assert len(runs) == 4
+    overrides = {
+        tuple(sorted(open(r.parent / ".hydra" / "overrides.yaml").read().split()))
+        for r in runs
+    }
+    assert len(overrides) == 4  # each (alpha, tau) once
