@@ -125,3 +125,23 @@ def test_multirun_sweep_over_alpha_and_tau_with_the_joblib_launcher(tmp_path):
         for r in runs
     }
     assert len(overrides) == 4  # each (alpha, tau) once
+
+
+def test_same_seed_gives_identical_metrics_on_cpu(tmp_path):
+    """Two runs with the same seed: bitwise-identical test metrics (CPU; see docs/results.md)."""
+    from tests.helpers import TINY_OVERRIDES
+
+    data = make_data(tmp_path)
+    overrides = [
+        *[o for o in TINY_OVERRIDES if o not in ("test=false", "trainer.max_epochs=1")],
+        "trainer.max_epochs=2",
+        "+trainer.limit_test_batches=3",
+        f"dataset.datamodule.root={data}",
+        "logger=none",
+    ]
+    first, second = (
+        run_train(compose_config(overrides, tmp_path / name, data_dir=data))
+        for name in ("a", "b")
+    )
+    first.pop("train_seconds"), second.pop("train_seconds")
+    assert first == second
