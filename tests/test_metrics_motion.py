@@ -7,8 +7,8 @@ import math
 import pytest
 import torch
 
-from multibody.geometry.rotations import axis_angle_to_matrix
-from multibody.metrics.motion import MotionMetrics, motion_flow
+from multibody.geometry.rotations import axis_angle_to_matrix, rigid_flow
+from multibody.metrics.motion import MotionMetrics
 
 
 def two_part_scene():
@@ -35,7 +35,7 @@ def test_exact_motions_in_permuted_slots_score_zero():
     assert out["RotErr"] == pytest.approx(0.0, abs=1e-4)
     assert out["TransErr"] == pytest.approx(0.0, abs=1e-6)
     assert out["MotionEPE3D"] == pytest.approx(0.0, abs=1e-6)
-    implied = motion_flow(masks, rot.double(), tr.double(), pc1.double())
+    implied = rigid_flow(pc1.double(), masks, rot.double(), tr.double())
     assert torch.allclose(implied, flow.double(), atol=1e-6)
 
 

@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from multibody.geometry.rotations import axis_angle_to_matrix
+from multibody.geometry.rotations import axis_angle_to_matrix, rigid_flow
 from multibody.training.callbacks import ConsensusReweighting, OnlineFlowUpdate
 from multibody.training.losses import (
     SmoothnessConfig,
@@ -14,7 +14,6 @@ from multibody.training.losses import (
     match_slots_to_labels,
     neighbour_smoothness,
 )
-from multibody.training.module import rigid_flow
 from multibody.training.schedules import sample_step_decay
 
 

@@ -16,7 +16,7 @@ import torch
 from torch import nn
 
 from multibody.export import load_network
-from multibody.training.module import rigid_flow
+from multibody.geometry.rotations import rigid_flow
 
 
 def check_cloud_pair(pc1: Any, pc2: Any) -> tuple[np.ndarray, np.ndarray, bool]:

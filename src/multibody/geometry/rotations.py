@@ -199,3 +199,21 @@ def invert_rigid(rot: torch.Tensor, trans: torch.Tensor) -> tuple[torch.Tensor, 
     """Inverse motion ``(R^T, -R^T t)``. rot: (..., 3, 3), trans: (..., 3)."""
     rot_t = rot.transpose(-1, -2)
     return rot_t, -(rot_t @ trans[..., None])[..., 0]
+
+
+def rigid_flow(
+    points: torch.Tensor,
+    masks: torch.Tensor,
+    rot: torch.Tensor,
+    trans: torch.Tensor,
+    hard: bool = False,
+) -> torch.Tensor:
+    """Flow implied by part masks and motions: sum_s m_is (R_s p_i + t_s) - p_i.
+
+    points: (B, N, 3); masks: (B, N, S); rot: (B, S, 3, 3); trans: (B, S, 3) -> (B, N, 3).
+    ``hard`` uses the argmax slot of each point (the union over parts of the paper's eq. 6).
+    """
+    if hard:
+        masks = torch.nn.functional.one_hot(masks.argmax(-1), masks.shape[-1]).to(points.dtype)
+    moved = apply_rigid(points, rot, trans)  # (B, S, N, 3)
+    return torch.einsum("bns,bsnc->bnc", masks, moved) - points

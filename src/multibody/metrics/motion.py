@@ -22,16 +22,8 @@ from scipy.optimize import linear_sum_assignment
 from torchmetrics import Metric
 
 from multibody.geometry.kabsch import weighted_kabsch
-from multibody.geometry.rotations import apply_rigid, geodesic_angle
+from multibody.geometry.rotations import geodesic_angle, rigid_flow
 from multibody.metrics.segmentation import check_segmentation_inputs, contingency
-
-
-def motion_flow(masks: torch.Tensor, rot: torch.Tensor, trans: torch.Tensor,
-                points: torch.Tensor) -> torch.Tensor:
-    """Flow (B, N, 3) implied by soft masks (B, N, S) and part motions rot (B, S, 3, 3), trans
-    (B, S, 3) on points (B, N, 3): ``sum_s m_s (R_s p + t_s) - p``."""
-    moved = apply_rigid(points, rot, trans)  # (B, S, N, 3)
-    return torch.einsum("bns,bsnc->bnc", masks, moved) - points
 
 
 def gt_part_motions(points: torch.Tensor, gt_flow: torch.Tensor, labels: torch.Tensor
@@ -113,7 +105,7 @@ class MotionMetrics(Metric):
         self.rot_err_sum += rot_err[scored].sum()
         self.trans_err_sum += trans_err[scored].sum()
         self.parts += int(scored.sum())
-        flow = motion_flow(masks, rot, trans, pc1)
+        flow = rigid_flow(pc1, masks, rot, trans)
         self.epe_sum += torch.linalg.vector_norm(flow - gt_flow, dim=-1).mean(dim=1).sum()
         self.frames += b
 

@@ -2,7 +2,7 @@
 
 from multibody.training.callbacks import ColdStartFlowIngest, ConsensusReweighting, OnlineFlowUpdate
 from multibody.training.losses import SmoothnessConfig, SupervisedLoss, UnsupervisedLoss
-from multibody.training.module import MultibodyModule, rigid_flow
+from multibody.training.module import MultibodyModule
 
 __all__ = [
     "ColdStartFlowIngest",
@@ -12,5 +12,4 @@ __all__ = [
     "SmoothnessConfig",
     "SupervisedLoss",
     "UnsupervisedLoss",
-    "rigid_flow",
 ]

@@ -9,8 +9,8 @@ import lightning as L
 import torch
 from torch.utils.data import DataLoader, Subset
 
-from multibody.geometry.rotations import apply_rigid
-from multibody.training.module import MultibodyModule, rigid_flow
+from multibody.geometry.rotations import apply_rigid, rigid_flow
+from multibody.training.module import MultibodyModule
 
 log = logging.getLogger(__name__)
 

@@ -11,27 +11,9 @@ from torch import nn
 
 from multibody.flow import FlowMemory
 from multibody.geometry.kabsch import weighted_kabsch
-from multibody.geometry.rotations import apply_rigid
+from multibody.geometry.rotations import rigid_flow
 from multibody.metrics import MotionMetrics, SceneFlowMetrics, SegmentationMetrics
 from multibody.training.losses import SupervisedLoss, UnsupervisedLoss
-
-
-def rigid_flow(
-    points: torch.Tensor,
-    masks: torch.Tensor,
-    rot: torch.Tensor,
-    trans: torch.Tensor,
-    hard: bool = False,
-) -> torch.Tensor:
-    """Flow implied by part masks and motions: sum_s m_is (R_s p_i + t_s) - p_i.
-
-    points: (B, N, 3); masks: (B, N, S); rot: (B, S, 3, 3); trans: (B, S, 3) -> (B, N, 3).
-    ``hard`` uses the argmax slot of each point (the union over parts of the paper's eq. 6).
-    """
-    if hard:
-        masks = torch.nn.functional.one_hot(masks.argmax(-1), masks.shape[-1]).to(points.dtype)
-    moved = apply_rigid(points, rot, trans)  # (B, S, N, 3)
-    return torch.einsum("bns,bsnc->bnc", masks, moved) - points
 
 
 class MultibodyModule(L.LightningModule):
