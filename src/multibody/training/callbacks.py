@@ -9,7 +9,8 @@ import lightning as L
 import torch
 from torch.utils.data import DataLoader, Subset
 
-from multibody.geometry.rotations import apply_rigid, rigid_flow
+from multibody.geometry.rotations import rigid_flow
+from multibody.training.losses import part_residuals
 from multibody.training.module import MultibodyModule
 
 log = logging.getLogger(__name__)
@@ -165,7 +166,7 @@ class ConsensusReweighting(L.Callback):
     ) -> torch.Tensor:
         """beta (B, N, S), detached, for points/target (B, N, 3) and motions (B, S, ...)."""
         with torch.no_grad():
-            dist = (apply_rigid(points, rot, trans) - target.unsqueeze(1)).norm(dim=-1)
+            dist = part_residuals(points, target, rot, trans)
             return torch.exp(-self.tau * dist).transpose(1, 2)
 
     def __call__(self, points, target, rot, trans) -> torch.Tensor | None:

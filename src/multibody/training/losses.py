@@ -20,6 +20,14 @@ from multibody.geometry.sampling import knn
 from multibody.geometry.so3 import icosahedral_group, nearest_anchor
 
 
+def part_residuals(
+    points: torch.Tensor, target: torch.Tensor, rot: torch.Tensor, trans: torch.Tensor
+) -> torch.Tensor:
+    """|| R_s p_i + t_s - p'_i || for every part and point: points, target (B, N, 3),
+    rot (B, S, 3, 3), trans (B, S, 3) -> (B, S, N)."""
+    return (apply_rigid(points, rot, trans) - target.unsqueeze(1)).norm(dim=-1)
+
+
 def dynamic_loss(
     points: torch.Tensor,
     target: torch.Tensor,
@@ -34,7 +42,7 @@ def dynamic_loss(
     Kabsch motions (treated as constants, as OGC and the authors do), so only masks get gradient.
     """
     with torch.no_grad():
-        residual = (target.unsqueeze(1) - apply_rigid(points, rot, trans)).norm(dim=-1)
+        residual = part_residuals(points, target, rot, trans)
     weight = masks.transpose(1, 2)
     if beta is not None:
         weight = weight * beta.transpose(1, 2)
@@ -102,7 +110,7 @@ def motion_loss(
     mass = part_mass(masks)
     weight = mass / mass.sum(dim=1, keepdim=True).clamp_min(1e-8)
     rot_term = ((rot_pred - rot_target.detach()) ** 2).sum(dim=(-1, -2))
-    dist = (apply_rigid(points, rot_pred, trans_pred) - target.unsqueeze(1)).norm(dim=-1)
+    dist = part_residuals(points, target, rot_pred, trans_pred)
     part_dist = (dist * masks.transpose(1, 2)).sum(-1) / masks.sum(1).clamp_min(1e-8)
     return (weight * rot_term).sum(1).mean(), (weight * part_dist).sum(1).mean()
 
