@@ -48,6 +48,19 @@ TINY_OVERRIDES = [
     "dataset.datamodule.generate.scenes=8",
     "test=false",
 ]
+#: a network small enough for thousands of CPU steps in a test: one EPN level of 4 channels
+#: (still all 60 anchors) and a one-layer decoder of width 16
+TINY_NET = (
+    "model.net.backbone.layers=[{channels:4,stride:4,radius:1.0,neighbors:8}]",
+    "model.net.seg_head.level_dims=[4]",
+    "model.net.seg_head.embed_dim=16",
+    "model.net.seg_head.num_heads=2",
+    "model.net.seg_head.ffn_dim=16",
+    "model.net.seg_head.decoder_layers=1",
+    "model.net.motion_head.feat_dim=4",
+    "model.net.motion_head.proj_dim=8",
+    "model.net.motion_head.hidden_dim=16",
+)
 #: no logger (the pipeline then drops LearningRateMonitor, which needs one)
 NO_LOGGER = ("logger=none",)
 #: the render callback on, every epoch, one validation scene

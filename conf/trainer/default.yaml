@@ -12,3 +12,7 @@ gradient_clip_val: 1.0
 max_time: null
 num_sanity_val_steps: 0
 enable_progress_bar: true
+# checkpoints go to a temp file next to the target, are fsynced, then renamed over it: a
+# kill during a save leaves the previous last.ckpt intact (multibody/training/checkpoint_io.py)
+plugins:
+  - _target_: multibody.training.checkpoint_io.AtomicCheckpointIO

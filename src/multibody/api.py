@@ -18,9 +18,15 @@ from torch import nn
 from multibody.export import load_network
 from multibody.geometry.rotations import rigid_flow
 
+#: the network normalises features over each cloud, which needs two points at least
+MIN_POINTS = 2
+
 
 def check_cloud_pair(pc1: Any, pc2: Any) -> tuple[np.ndarray, np.ndarray, bool]:
-    """Validate two point clouds (N, 3) or (B, N, 3) of the same shape.
+    """Validate two point clouds (N, 3) or (B, N, 3) of the same shape, N >= ``MIN_POINTS``.
+
+    Any N is accepted beyond that: the network does not fix a point count (results are best
+    near the ``num_points`` it was trained with, see :class:`Segmenter`).
 
     Returns them as float32 (B, N, 3) arrays and whether a batch axis was added.
     """
@@ -29,8 +35,11 @@ def check_cloud_pair(pc1: Any, pc2: Any) -> tuple[np.ndarray, np.ndarray, bool]:
         array = np.asarray(value)
         if not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
             raise ValueError(f"{name} must be a numeric array, got dtype {array.dtype}")
-        if array.ndim not in (2, 3) or array.shape[-1] != 3 or array.shape[-2] < 1:
-            raise ValueError(f"{name} must have shape (N, 3) or (B, N, 3), got {array.shape}")
+        if array.ndim not in (2, 3) or array.shape[-1] != 3 or array.shape[-2] < MIN_POINTS:
+            raise ValueError(
+                f"{name} must have shape (N, 3) or (B, N, 3) with N >= {MIN_POINTS} points, "
+                f"got {array.shape}"
+            )
         finite = np.isfinite(array).all(axis=-1)
         if not finite.all():
             first = tuple(int(i) for i in np.argwhere(~finite)[0])

@@ -16,9 +16,10 @@ Batches collate these to (B, N, 3), (B, N), (B,), (B, 2), (B, 3, 3) and a list o
 from __future__ import annotations
 
 import inspect
+import itertools
 import math
 import zipfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,7 +30,10 @@ import torch
 import torch.distributed as dist
 from lightning.pytorch.overrides.distributed import UnrepeatedDistributedSampler
 from omegaconf import DictConfig, OmegaConf
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import DataLoader, Dataset, DistributedSampler
+
+#: how much of each split ``PairDataModule.setup`` reads up front (see its docstring)
+VALIDATE_MODES = ("none", "first", "all")
 
 
 class DataFormatError(ValueError):
@@ -171,6 +175,21 @@ def check_labels(labels: np.ndarray, source: str, n_points: int, min_label: int 
     return labels.astype(np.int64, copy=False)
 
 
+def check_parts(labels: np.ndarray, source: str, min_parts: int) -> None:
+    """Refuse a frame whose labels (N,) hold fewer than ``min_parts`` distinct parts.
+
+    A single rigid body has no multi-body motion to learn or to segment, so by default it is
+    a data error rather than a silent zero-information sample; ``min_parts=1`` accepts it.
+    """
+    parts = np.unique(labels)
+    if parts.size < min_parts:
+        raise DataFormatError(
+            f"{source}: {parts.size} part(s) (labels {parts.tolist()}), at least {min_parts} "
+            f"required; a frame must show several rigid bodies (set the DataModule's "
+            f"min_parts=1 to accept single-part frames)"
+        )
+
+
 def random_rotation(mode: str, up_axis: int, generator: torch.Generator) -> torch.Tensor:
     """A random rotation (3, 3): ``none`` (identity), ``up`` (about ``up_axis``), ``so3``."""
     if mode == "none":
@@ -234,6 +253,8 @@ class PairDataset(Dataset):
     """
 
     pairs: list[PairKey]
+    #: fewer distinct labels in a frame is a DataFormatError (see :func:`check_parts`)
+    min_parts: int = 2
 
     def __init__(self, augmentation: Augmentation | None = None, seed: int = 0) -> None:
         self.augmentation = augmentation
@@ -243,6 +264,10 @@ class PairDataset(Dataset):
     def load_pair(self, index: int) -> dict[str, np.ndarray]:
         """Return numpy ``pc1, pc2, segm1, segm2, flow`` for ``self.pairs[index]``."""
         raise NotImplementedError
+
+    def scene_source(self, scene: str) -> str:
+        """Where ``scene`` is stored, for error messages (loaders name its file or folder)."""
+        return f"{type(self).__name__} scene {scene!r}"
 
     def set_epoch(self, epoch: int) -> None:
         """Augmentation draws depend on (seed, epoch, index) only, so resumed runs repeat them."""
@@ -254,6 +279,8 @@ class PairDataset(Dataset):
     def __getitem__(self, index: int) -> dict[str, Any]:
         key = self.pairs[index]
         arrays = self.load_pair(index)
+        for frame, labels in ((key.k, arrays["segm1"]), (key.l, arrays["segm2"])):
+            check_parts(labels, f"{self.scene_source(key.scene)} frame {frame}", self.min_parts)
         item: dict[str, Any] = {
             "pc1": torch.from_numpy(np.ascontiguousarray(arrays["pc1"], dtype=np.float32)),
             "pc2": torch.from_numpy(np.ascontiguousarray(arrays["pc2"], dtype=np.float32)),
@@ -273,12 +300,81 @@ class PairDataset(Dataset):
         return item
 
 
+class EpochSampler(DistributedSampler):
+    """Training order that depends on (seed, epoch) only and can start part-way into an epoch.
+
+    Epoch ``e`` visits ``randperm(len(dataset))`` drawn from a generator seeded with
+    ``seed + e`` (``DistributedSampler``'s rule), each rank taking its padded share. Being a
+    ``DistributedSampler`` (of one rank when not distributed), Lightning neither replaces it
+    under DDP nor skips its :meth:`set_epoch`. ``start`` skips that many of the rank's indices
+    in the next iteration only: the pairs a resumed run already trained on in that epoch.
+    """
+
+    def __init__(self, dataset: Dataset, seed: int, shuffle: bool = True) -> None:
+        distributed = dist.is_available() and dist.is_initialized()
+        super().__init__(
+            dataset,
+            num_replicas=dist.get_world_size() if distributed else 1,
+            rank=dist.get_rank() if distributed else 0,
+            shuffle=shuffle,
+            seed=seed,
+        )
+        self.start = 0
+
+    def __iter__(self) -> Iterator[int]:
+        start, self.start = self.start, 0
+        return itertools.islice(super().__iter__(), start, None)
+
+
+class ResumableDataLoader(DataLoader):
+    """The training loader: a checkpoint stores how far into its epoch it was, and a run
+    resumed from a mid-epoch checkpoint trains on the rest of that epoch's batches, in the
+    order the uninterrupted run would have used.
+
+    Lightning saves :meth:`state_dict` (it is a ``_Stateful`` loader) in every checkpoint and
+    hands it back to :meth:`load_state_dict` before iterating. Iteration starts lazily, at the
+    first ``next``, so it sees the epoch that Lightning sets on the sampler after creating the
+    iterator; the worker-seed generator is then reseeded from (seed, epoch) too.
+    """
+
+    sampler: EpochSampler
+
+    def __init__(self, dataset: Dataset, sampler: EpochSampler, **kwargs: Any) -> None:
+        super().__init__(dataset, sampler=sampler, **kwargs)
+        self.batches_done = 0
+        self._resume: dict[str, int] | None = None
+
+    def state_dict(self) -> dict[str, int]:
+        return {"epoch": self.sampler.epoch, "batches_done": self.batches_done}
+
+    def load_state_dict(self, state: Mapping[str, int]) -> None:
+        self._resume = {"epoch": int(state["epoch"]), "batches_done": int(state["batches_done"])}
+
+    def __iter__(self) -> Iterator[Any]:
+        resume, self._resume = self._resume, None
+        epoch = self.sampler.epoch
+        # a checkpoint from the end of an epoch resumes into the next one: nothing to skip
+        skip = resume["batches_done"] if resume and resume["epoch"] == epoch else 0
+        self.sampler.start = skip * self.batch_size
+        if self.generator is not None:
+            self.generator.manual_seed(self.sampler.seed * 1_000_003 + epoch)
+        self.batches_done = skip
+        for batch in super().__iter__():
+            self.batches_done += 1
+            yield batch
+
+
 class PairDataModule(L.LightningDataModule):
     """Base DataModule: builds one :class:`PairDataset` per split via :meth:`make_dataset`.
 
     Subclasses name their ``dataset_class``; every constructor option beyond the loader ones
     (``flow_method``, ``num_points``, ...) is forwarded to it for every split, and one it does
     not take is refused here, at construction, naming it.
+
+    ``min_parts``: frames with fewer distinct labels are refused (:func:`check_parts`).
+    ``validate``: how many pairs of each split :meth:`setup` reads and checks up front:
+    ``first`` (default; catches a systematic format error before any training step),
+    ``all`` (one full pass: every file of the splits checked before training) or ``none``.
     """
 
     layout_hint: str = ""
@@ -295,11 +391,19 @@ class PairDataModule(L.LightningDataModule):
         augmentation: Augmentation | None = None,
         seed: int = 0,
         generate: Mapping[str, Any] | None = None,
+        min_parts: int = 2,
+        validate: str = "first",
         **dataset_options: Any,
     ) -> None:
         super().__init__()
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        if min_parts < 1:
+            raise ValueError(f"min_parts must be >= 1, got {min_parts}")
+        if validate not in VALIDATE_MODES:
+            raise ValueError(f"validate must be one of {VALIDATE_MODES}, got {validate!r}")
+        self.min_parts = min_parts
+        self.validate = validate
         self.root = Path(root)
         self.batch_size = batch_size
         self.eval_batch_size = eval_batch_size or batch_size
@@ -322,7 +426,7 @@ class PairDataModule(L.LightningDataModule):
         if unknown:
             raise TypeError(
                 f"{name}: unknown option(s) {unknown}; besides root, batch sizes, workers, "
-                f"augmentation, seed and generate it takes the options of "
+                f"augmentation, seed, generate, min_parts and validate it takes the options of "
                 f"{self.dataset_class.__name__}: {sorted(accepted)}"
             )
         return options
@@ -377,7 +481,9 @@ class PairDataModule(L.LightningDataModule):
         """The dataset of ``split`` (train / val / test), built on first use and cached."""
         if split not in self.datasets:
             aug = self.augmentation if split == "train" else None
-            self.datasets[split] = self.make_dataset(split, aug)
+            dataset = self.make_dataset(split, aug)
+            dataset.min_parts = self.min_parts
+            self.datasets[split] = dataset
         return self.datasets[split]
 
     def setup(self, stage: str | None = None) -> None:
@@ -388,35 +494,45 @@ class PairDataModule(L.LightningDataModule):
             )
         splits = {"fit": ("train", "val"), "validate": ("val",), "test": ("test",)}
         for split in splits.get(stage or "", ("train", "val", "test")):
-            self.dataset(split)
+            self.check_pairs(self.dataset(split))
 
-    def _loader(self, split: str, shuffle: bool) -> DataLoader:
-        ds = self.dataset(split)
-        gen = torch.Generator().manual_seed(self.seed)
-        sampler = None
-        if split != "train" and dist.is_available() and dist.is_initialized():
-            # Lightning's default DistributedSampler pads the last rank with repeated pairs,
-            # which would count those frames twice in the metrics; training keeps the padding
-            # because FlowMemory.write needs equal batch counts on every rank.
-            sampler = UnrepeatedDistributedSampler(ds, shuffle=False)
-        return DataLoader(
-            ds,
-            batch_size=self.batch_size if split == "train" else self.eval_batch_size,
-            shuffle=shuffle if sampler is None else False,
-            sampler=sampler,
-            num_workers=self.num_workers,
-            persistent_workers=self.num_workers > 0,
-            generator=gen,
-        )
+    def check_pairs(self, dataset: PairDataset) -> None:
+        """Read the pairs ``validate`` asks for, so bad files fail here, naming themselves."""
+        count = {"none": 0, "first": min(1, len(dataset)), "all": len(dataset)}[self.validate]
+        for index in range(count):
+            dataset[index]
+
+    def _loader_options(self) -> dict[str, Any]:
+        return {
+            "num_workers": self.num_workers,
+            "persistent_workers": self.num_workers > 0,
+            "generator": torch.Generator().manual_seed(self.seed),
+        }
 
     def train_dataloader(self) -> DataLoader:
-        return self._loader("train", shuffle=True)
+        # FlowMemory.write needs equal batch counts on every rank: the sampler pads, as
+        # Lightning's default DistributedSampler would
+        ds = self.dataset("train")
+        return ResumableDataLoader(
+            ds, EpochSampler(ds, self.seed), batch_size=self.batch_size, **self._loader_options()
+        )
+
+    def _eval_loader(self, split: str) -> DataLoader:
+        ds = self.dataset(split)
+        sampler = None
+        if dist.is_available() and dist.is_initialized():
+            # Lightning's default DistributedSampler pads the last rank with repeated pairs,
+            # which would count those frames twice in the metrics
+            sampler = UnrepeatedDistributedSampler(ds, shuffle=False)
+        return DataLoader(
+            ds, batch_size=self.eval_batch_size, sampler=sampler, **self._loader_options()
+        )
 
     def val_dataloader(self) -> DataLoader:
-        return self._loader("val", shuffle=False)
+        return self._eval_loader("val")
 
     def test_dataloader(self) -> DataLoader:
-        return self._loader("test", shuffle=False)
+        return self._eval_loader("test")
 
 
 class SplitPairsDataModule(PairDataModule):

@@ -85,6 +85,9 @@ class KITTISFDataset(PairDataset):
         if bad:
             raise ValueError(f"KITTI-SF pairs must be (0, 1) or (1, 0), got {bad}")
 
+    def scene_source(self, scene: str) -> str:
+        return str(self.root / "data" / scene)
+
     def _frame(self, scene: str, frame: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Checked ``pc (N, 3), segm (N,), flow (N, 3)`` of frame 0 or 1 (files ``*1`` / ``*2``)."""
         folder = self.root / "data" / scene

@@ -124,6 +124,9 @@ class OGCDRDataset(SceneFlowPreds, PairDataset):
     def scene_dir(self, scene: str) -> Path:
         return self.root / "data" / scene
 
+    def scene_source(self, scene: str) -> str:
+        return str(self.scene_dir(scene))
+
     def load_frame(self, scene: str, frame: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Checked ``pc (N, 3) float32, segm (N,) int64, pose (n, 4, 4) float64`` of one frame."""
         folder = self.scene_dir(scene)

@@ -166,6 +166,9 @@ class SapienDataset(SceneFlowPreds, PairDataset):
     def scene_path(self, scene: str) -> Path:
         return self.folder / "data" / f"{scene}.npz"
 
+    def scene_source(self, scene: str) -> str:
+        return str(self.scene_path(scene))
+
     def load_scene(self, scene: str) -> dict[str, Any]:
         """Read and check one scene: ``pc`` (F, N, 3) float32, ``segm`` (F, N) int64,
         ``cam`` (F, 4, 4) and ``poses`` (F, P, 4, 4) float64."""

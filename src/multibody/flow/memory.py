@@ -12,13 +12,13 @@ them with its checkpoints, and they move with the module's device.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import torch
 import torch.distributed as dist
+
+from multibody.fileio import atomic_save
 
 
 def _gather_from_ranks(tensor: torch.Tensor) -> torch.Tensor:
@@ -157,16 +157,7 @@ class FlowMemory(torch.nn.Module):
 
     def save(self, path: str | Path) -> None:
         """Write ``state_dict`` to ``path`` atomically (temp file in its folder, then rename)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as handle:
-                torch.save({k: v.cpu() for k, v in self.state_dict().items()}, handle)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        atomic_save({k: v.cpu() for k, v in self.state_dict().items()}, path)
 
     def load(self, path: str | Path) -> None:
         """Restore from a file written by :meth:`save`; shapes must match this memory."""

@@ -13,6 +13,7 @@ from multibody.flow import FlowMemory
 from multibody.geometry.kabsch import weighted_kabsch
 from multibody.geometry.rotations import rigid_flow
 from multibody.metrics import MotionMetrics, SceneFlowMetrics, SegmentationMetrics
+from multibody.training.checkpoint_io import config_differences, restore_rng_state, rng_state
 from multibody.training.losses import SupervisedLoss, UnsupervisedLoss
 
 
@@ -69,20 +70,37 @@ class MultibodyModule(L.LightningModule):
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         checkpoint["multibody_config"] = self.run_config
+        checkpoint["multibody_rng"] = rng_state()
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        """Refuse a checkpoint of another network or training split; restore the generators."""
+        trainer = self._trainer  # None when a checkpoint is loaded outside a Trainer
+        path = trainer.ckpt_path if trainer is not None else None
+        source = f"checkpoint {path}" if path else "checkpoint"
         saved = checkpoint.get("multibody_config")
         if saved is not None and self.run_config is not None:
             mine, theirs = self.run_config.get("model"), saved.get("model")
-            if mine is not None and theirs is not None and mine.get("net") != theirs.get("net"):
+            if mine is not None and theirs is not None:
+                diff = config_differences(theirs.get("net"), mine.get("net"), "model.net")
+                if diff:
+                    raise ValueError(
+                        f"{source} was trained with a different network config: "
+                        + "; ".join(diff)
+                    )
+        saved_flow = checkpoint.get("state_dict", {}).get("flow_memory.flow")
+        if saved_flow is not None:
+            if self.flow_memory is None:
+                num_pairs, num_points, _ = saved_flow.shape
+                self.flow_memory = FlowMemory(num_pairs, num_points)
+            elif saved_flow.shape != self.flow_memory.flow.shape:
                 raise ValueError(
-                    "checkpoint was trained with a different network config: "
-                    f"checkpoint model.net = {theirs.get('net')}, current = {mine.get('net')}"
+                    f"{source} holds the flow memory of {saved_flow.shape[0]} pairs x "
+                    f"{saved_flow.shape[1]} points, but this run's training split has "
+                    f"{self.flow_memory.num_pairs} x {self.flow_memory.num_points}: resume on "
+                    "the dataset (and num_points) the checkpoint was trained on"
                 )
-        state = checkpoint.get("state_dict", {})
-        if "flow_memory.flow" in state and self.flow_memory is None:
-            num_pairs, num_points, _ = state["flow_memory.flow"].shape
-            self.flow_memory = FlowMemory(num_pairs, num_points)
+        if trainer is not None and trainer.state.fn == "fit" and "multibody_rng" in checkpoint:
+            restore_rng_state(checkpoint["multibody_rng"])
 
     # ----------------------------------------------------------------------------- steps
     def forward(self, pc1: torch.Tensor, pc2: torch.Tensor) -> dict[str, torch.Tensor]:

@@ -83,6 +83,15 @@ def print_table(results: dict[str, float], title: str) -> None:
     Console().print(table)
 
 
+def best_checkpoint(trainer: L.Trainer) -> str | None:
+    """The best checkpoint of the callback that tracks a metric (the mid-epoch recovery
+    checkpoint callback tracks none), or None to test the weights in memory."""
+    for callback in trainer.checkpoint_callbacks:
+        if getattr(callback, "monitor", None) and getattr(callback, "best_model_path", ""):
+            return callback.best_model_path
+    return None
+
+
 def _resolve_ckpt(ckpt_path: str | None, output_dir: str) -> str | None:
     if ckpt_path == "last":
         path = Path(output_dir) / "checkpoints" / "last.ckpt"
@@ -124,8 +133,9 @@ def run_train(cfg: DictConfig) -> dict[str, float]:
     fit_seconds = time.perf_counter() - start
     results: dict[str, float] = {}
     if cfg.get("test", True):
-        best = getattr(trainer.checkpoint_callback, "best_model_path", "") or None
-        trainer.test(model, datamodule=datamodule, ckpt_path=best, weights_only=False)
+        trainer.test(
+            model, datamodule=datamodule, ckpt_path=best_checkpoint(trainer), weights_only=False
+        )
         results = dict(model.test_results)
         results["train_seconds"] = fit_seconds
         write_metrics(results, output_dir)
