@@ -1,10 +1,13 @@
 """Training-step throughput of MultibodyNet on CPU: forward + backward, 8 pairs of 512 points.
 
 Usage: python benchmarks/throughput.py [--config epn] [--batch 8] [--points 512] [--steps 5]
+                                       [--profile N]
 Counts the FLOPs of one forward+backward with FlopCounterMode, times ``--steps`` steps
 (after a warm-up), and measures torch.matmul fp32 FLOP/s (2048^3) in the same run on the same
 threads. The last line is JSON with ``flops_per_s``, ``matmul_flops_per_s``, ``ratio``,
 ``pairs_per_s`` and ``peak_mem_gib`` (max RSS of the process, ``resource.getrusage``).
+``--profile N`` first prints torch.profiler's top N ops of one step by self CPU time (the
+profiled step is not among the timed ones).
 """
 
 from __future__ import annotations
@@ -42,6 +45,13 @@ def main() -> None:
     parser.add_argument("--slots", type=int, default=8)
     parser.add_argument("--steps", type=int, default=5)
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument(
+        "--profile",
+        type=int,
+        default=0,
+        metavar="N",
+        help="print the top N ops of one step by self CPU time",
+    )
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
@@ -58,6 +68,10 @@ def main() -> None:
         step()
     flops = counter.get_total_flops()
     step()  # warm-up
+    if args.profile:
+        with torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU]) as prof:
+            step()
+        print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=args.profile))
     start = time.perf_counter()
     for _ in range(args.steps):
         step()

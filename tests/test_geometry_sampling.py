@@ -3,6 +3,7 @@
 import pytest
 import torch
 
+from multibody.geometry import sampling
 from multibody.geometry.interpolation import three_nn_interpolate
 from multibody.geometry.sampling import (
     ball_query,
@@ -104,6 +105,36 @@ def test_three_nn_interpolate_matches_reference(rng):
     # a destination point on a source point copies its features
     exact = three_nn_interpolate(src[:, :2], src, feats)
     assert torch.allclose(exact, feats[:, :2], atol=1e-6)
+
+
+def test_three_nn_interpolate_gradient_matches_explicit_weights(rng, monkeypatch):
+    monkeypatch.setattr(sampling, "CHUNK_BYTES", 200)  # many chunks of a few rows
+    src = torch.rand(2, 8, 3, generator=rng, dtype=torch.float64)
+    dst = torch.rand(2, 7, 3, generator=rng, dtype=torch.float64)
+    feats = torch.randn(2, 8, 4, 3, generator=rng, dtype=torch.float64, requires_grad=True)
+    grad = torch.randn(2, 7, 4, 3, generator=rng, dtype=torch.float64)
+    (chunked,) = torch.autograd.grad(three_nn_interpolate(dst, src, feats), feats, grad)
+    # coordinates that need a gradient take the plain autograd path
+    dst_g = dst.clone().requires_grad_()
+    (plain,) = torch.autograd.grad(three_nn_interpolate(dst_g, src, feats), feats, grad)
+    assert torch.allclose(chunked, plain, atol=1e-12) and chunked.abs().max() > 0
+    # d out[i] / d feats[j] is the interpolation weight of j for i
+    dist, idx = knn(dst, src, 3)
+    w = 1 / (dist + 1e-8)
+    w = w / w.sum(-1, keepdim=True)
+    expect = torch.zeros_like(feats)
+    for b in range(2):
+        for i in range(7):
+            for k in range(3):
+                expect[b, idx[b, i, k]] += w[b, i, k] * grad[b, i]
+    assert torch.allclose(chunked, expect, atol=1e-12)
+
+
+def test_row_chunks_cover_rows_in_order(monkeypatch):
+    monkeypatch.setattr(sampling, "CHUNK_BYTES", 100)
+    chunks = list(sampling.row_chunks(10, 30))  # 3 rows of 30 bytes fit
+    assert [(s.start, s.stop) for s in chunks] == [(0, 3), (3, 6), (6, 9), (9, 10)]
+    assert [(s.start, s.stop) for s in sampling.row_chunks(2, 1000)] == [(0, 1), (1, 2)]
 
 
 def test_bad_shapes_raise():

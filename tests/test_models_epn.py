@@ -3,12 +3,20 @@
 import hydra
 import pytest
 import torch
+import torch.nn.functional as F
 from omegaconf import OmegaConf
 
+from multibody.geometry import sampling
 from multibody.geometry.so3 import anchor_permutation, icosahedral_group
 from multibody.models import EPNBackbone, PointConvBackbone
-from multibody.models.common import anchors_for
-from multibody.models.epn import kernel_permutation, kernel_points, neighbourhood
+from multibody.models.common import anchors_for, instance_norm, instance_norm_leaky_relu
+from multibody.models.epn import (
+    _column_inverse,
+    intra_kernel_indices,
+    kernel_permutation,
+    kernel_points,
+    neighbourhood,
+)
 
 LAYERS = [
     {"channels": 6, "stride": 2, "radius": 1.0, "neighbors": 12},
@@ -115,3 +123,77 @@ def test_bad_layers_raise():
         EPNBackbone(0.2, [{"channels": 4, "stride": 2}])
     with pytest.raises(ValueError, match="feature_levels"):
         EPNBackbone(0.2, LAYERS, feature_levels=[5])
+
+
+def _forward_backward(net, x):
+    """Features of every level and the gradients of all parameters for a fixed loss."""
+    net.zero_grad()
+    out = net(x)
+    gen = torch.Generator().manual_seed(1)
+    feats = [out.feats] + [f for _, f in out.levels]
+    loss = sum((f * torch.randn(f.shape, generator=gen, dtype=f.dtype)).sum() for f in feats)
+    loss.backward()
+    return feats, {name: p.grad.clone() for name, p in net.named_parameters()}
+
+
+def _default_backbone(fused):
+    node = OmegaConf.load("conf/model/net/epn.yaml").backbone
+    cfg = OmegaConf.create({"dataset": {"scale": {"radius": 0.2}}, "backbone": node})
+    return hydra.utils.instantiate(cfg.backbone, fused=fused)
+
+
+@pytest.mark.parametrize(
+    ("make", "dtype", "tol"),
+    [
+        (lambda fused: EPNBackbone(0.3, LAYERS, fused=fused), torch.float64, 1e-10),
+        (lambda fused: PointConvBackbone(0.3, LAYERS, fused=fused), torch.float64, 1e-10),
+        (_default_backbone, torch.float32, 1e-5),
+    ],
+    ids=["epn", "pointconv", "default-float32"],
+)
+def test_fused_kernels_match_plain_autograd(monkeypatch, make, dtype, tol):
+    # a small chunk budget splits every layer into many chunks of 1-9 rows, uneven at the end
+    monkeypatch.setattr(sampling, "CHUNK_BYTES", 110_000)
+    torch.manual_seed(0)
+    fused, plain = make(True).to(dtype), make(False).to(dtype)
+    plain.load_state_dict(fused.state_dict())
+    x = _cloud().to(dtype)
+    (feats_f, grads_f), (feats_p, grads_p) = (
+        _forward_backward(fused, x),
+        _forward_backward(plain, x),
+    )
+    for f, p in zip(feats_f, feats_p, strict=True):
+        assert _max_rel(f, p) < tol
+    assert grads_p.keys() == grads_f.keys() and len(grads_p) > 0
+    for name, g in grads_p.items():
+        assert g.abs().max() > 0, name  # the comparison is not vacuous
+        assert _max_rel(grads_f[name], g) < tol, name
+
+
+@pytest.mark.parametrize("slope", [0.01, 0.0])
+def test_fused_norm_activation_matches_composition(slope):
+    x = (torch.randn(3, 20, 60, 5, dtype=torch.float64) * 3 + 1).requires_grad_()
+    grad = torch.randn_like(x)
+    fused = instance_norm_leaky_relu(x, 1e-5, slope)
+    plain = F.leaky_relu(F.instance_norm(x.flatten(1, 2).transpose(1, 2), eps=1e-5), slope)
+    plain = plain.transpose(1, 2).view_as(x)
+    assert torch.allclose(fused, plain, atol=1e-10)
+    assert torch.allclose(
+        instance_norm(x, 1e-5),
+        F.instance_norm(x.flatten(1, 2).transpose(1, 2), eps=1e-5).transpose(1, 2).view_as(x),
+        atol=1e-10,
+    )
+    (g_fused,) = torch.autograd.grad(fused, x, grad)
+    (g_plain,) = torch.autograd.grad(plain, x, grad)
+    assert torch.allclose(g_fused, g_plain, atol=1e-10)
+
+
+def test_column_inverse_undoes_the_intra_table_and_rejects_non_permutations():
+    table = intra_kernel_indices(12)
+    inv = _column_inverse(table)
+    cols = torch.arange(12).expand(60, 12)
+    assert (table[inv, cols] == torch.arange(60)[:, None]).all()
+    bad = table.clone()
+    bad[0, 3] = bad[1, 3]
+    with pytest.raises(ValueError, match="not a permutation"):
+        _column_inverse(bad)

@@ -23,6 +23,9 @@ backbone:
   negative_slope: 0.01
   norm_eps: 1.0e-5
   feature_levels: [-1]
+  # chunked conv kernels + fused norm/activation (speed only, same outputs and FLOPs;
+  # false: the plain autograd composition, kept as the tested reference)
+  fused: true
 seg_head:
   _target_: multibody.models.InvariantSegHead
   level_dims: [8, 16, 32]

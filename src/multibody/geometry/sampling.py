@@ -9,7 +9,14 @@ rotated copies of a cloud pick the same neighbours.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import torch
+
+CHUNK_BYTES = 1 << 21
+"""Working-set size of the chunked fused kernels (about one core's L2): gathering a chunk,
+multiplying it and dropping it while it is still in cache moves far less memory than
+materialising a 12-24x blown-up gather of a whole layer (``docs/benchmarks.md``)."""
 
 
 def _check_points(name: str, points: torch.Tensor) -> None:
@@ -96,3 +103,14 @@ def gather_points(x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
     offset = torch.arange(b, device=idx.device).view(b, *([1] * (idx.ndim - 1))) * n
     flat = x.reshape(b * n, *x.shape[2:]).index_select(0, (idx + offset).reshape(-1))
     return flat.reshape(*idx.shape, *x.shape[2:])
+
+
+def row_chunks(rows: int, row_bytes: int) -> Iterator[slice]:
+    """Consecutive slices of ``range(rows)`` whose per-row temporaries fit :data:`CHUNK_BYTES`.
+
+    At least one row per slice; the module constant is read per call, so tests can shrink it
+    to exercise chunk boundaries.
+    """
+    step = max(1, CHUNK_BYTES // max(1, row_bytes))
+    for start in range(0, rows, step):
+        yield slice(start, min(start + step, rows))

@@ -5,6 +5,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import torch
+import torch.nn.functional as F
+from torch.autograd.function import once_differentiable
 
 from multibody.geometry.so3 import IDENTITY_INDEX, icosahedral_group
 
@@ -33,14 +35,61 @@ def anchors_for(num_anchors: int) -> torch.Tensor:
     raise ValueError(f"num_anchors must be 60 (icosahedral group) or 1 (none), got {num_anchors}")
 
 
+def _norm_stats(x: torch.Tensor, eps: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean and 1 / std over dim 1 of (B, R, C), two-pass (as exact as Welford).
+
+    ``torch.var_mean`` over a non-innermost axis is ~20x slower on CPU than a mean and a
+    vector norm of the centred values, which give the same biased variance.
+    """
+    mean = x.mean(dim=1, keepdim=True)
+    sq = torch.linalg.vector_norm(x - mean, dim=1, keepdim=True).square()
+    return mean, torch.rsqrt(sq / x.shape[1] + eps)
+
+
 def instance_norm(x: torch.Tensor, eps: float) -> torch.Tensor:
     """InstanceNorm without affine parameters, per (batch, channel) over points and anchors.
 
     x: (B, P, A, C) -> (B, P, A, C). Statistics over (P, A) do not change when the anchor axis
     is permuted, so the norm keeps equivariance; biased variance as ``nn.InstanceNorm2d``.
     """
-    var, mean = torch.var_mean(x, dim=(1, 2), keepdim=True, correction=0)
-    return (x - mean) * torch.rsqrt(var + eps)
+    flat = x.reshape(x.shape[0], -1, x.shape[-1])
+    mean, rstd = _norm_stats(flat, eps)
+    return ((flat - mean) * rstd).view_as(x)
+
+
+class _NormLeakyReLU(torch.autograd.Function):
+    """leaky_relu(instance_norm(x)) over dim 1 of (B, R, C), with a hand-written backward.
+
+    Backward of y = (x - mean) * rstd: dx = rstd * (dy - mean(dy) - y * mean(dy * y)), two
+    fused passes instead of autograd's chain through the reductions.
+    """
+
+    @staticmethod
+    def forward(ctx, x, eps, slope):  # noqa: ANN001, ANN205
+        mean, rstd = _norm_stats(x, eps)
+        y = (x - mean).mul_(rstd)
+        ctx.save_for_backward(y, rstd)
+        ctx.slope = slope
+        return F.leaky_relu(y, slope)
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, grad):  # noqa: ANN001, ANN205
+        y, rstd = ctx.saved_tensors
+        dy = torch.ops.aten.leaky_relu_backward(grad, y, ctx.slope, False)
+        r = y.shape[1]
+        m1 = dy.sum(dim=1, keepdim=True) / r
+        m2 = torch.linalg.vecdot(dy, y, dim=1).unsqueeze(1) / r
+        return torch.addcmul(torch.addcmul(-rstd * m1, y, -rstd * m2), dy, rstd), None, None
+
+
+def instance_norm_leaky_relu(x: torch.Tensor, eps: float, slope: float) -> torch.Tensor:
+    """``leaky_relu(instance_norm(x, eps), slope)`` in one autograd node.
+
+    x: (B, P, A, C) -> (B, P, A, C); equal to the composition to rounding (tested).
+    """
+    flat = x.reshape(x.shape[0], -1, x.shape[-1])
+    return _NormLeakyReLU.apply(flat, eps, slope).view_as(x)
 
 
 def rotated_centered_xyz(xyz: torch.Tensor, anchors: torch.Tensor) -> torch.Tensor:

@@ -24,6 +24,11 @@ Speed (the dense plan of ``EPN.md`` section 9, made cheaper):
   ``(K, nn) @ (nn, A*C)``, followed by a per-anchor permutation of the kernel axis. The
   general path (EPN's own non-symmetric 24-point kernel) rotates the kernel explicitly.
 - The linear maps are ``(B*P*A, K*C) @ (K*C, C_out)`` matmuls.
+- Fused, chunked kernels (:class:`_InterConv`, :class:`_IntraConv`) for both convs: the
+  12-24x blown-up gathers (neighbours, anchor neighbours) are built a few centers at a time,
+  multiplied while still in cache and never stored, and their backward passes gather with
+  the inverse permutations instead of scattering. Same matmuls (and FLOPs) as the plain
+  autograd composition, which stays as the reference (``fused=False``, tested equal).
 
 Deviations from the authors' code, on purpose: no FPS origin skip, nearest-first ball query
 with zero-weighted padding (``geometry.sampling.ball_query``), and no skip branch in the
@@ -39,11 +44,22 @@ from typing import NamedTuple
 import torch
 import torch.nn.functional as F
 from torch import nn
+from torch.autograd.function import once_differentiable
 
 from multibody.geometry.interpolation import three_nn_interpolate
-from multibody.geometry.sampling import ball_query, farthest_point_sampling, gather_points
+from multibody.geometry.sampling import (
+    ball_query,
+    farthest_point_sampling,
+    gather_points,
+    row_chunks,
+)
 from multibody.geometry.so3 import INTRA_KERNEL, cayley_table
-from multibody.models.common import BackboneOutput, anchors_for, instance_norm
+from multibody.models.common import (
+    BackboneOutput,
+    anchors_for,
+    instance_norm,
+    instance_norm_leaky_relu,
+)
 
 # EPN's kpsphere24.ply: the origin and 23 KPConv-style points on a near-unit sphere.
 _EPN24 = (
@@ -152,6 +168,117 @@ def neighbourhood(
     return Neighbourhood(idx, w.view(b, p, nn_, *rotated_kernel.shape[:2]).permute(0, 1, 3, 4, 2))
 
 
+def _column_inverse(table: torch.Tensor) -> torch.Tensor:
+    """inv[c, s] = the a with table[a, s] = c, for a table whose columns are permutations.
+
+    table: (A, S) long -> (A, S) long; raises if a column is not a permutation of range(A).
+    """
+    a, size = table.shape
+    cols = torch.arange(size).expand(a, size)
+    inv = torch.empty_like(table)
+    inv[table, cols] = torch.arange(a)[:, None].expand(a, size)
+    if not bool((table[inv, cols] == torch.arange(a)[:, None]).all()):
+        raise ValueError("_column_inverse: a column of the table is not a permutation")
+    return inv
+
+
+class _InterConv(torch.autograd.Function):
+    """Fused inter conv of a group-closed kernel: ``out = P(w @ x[rows]) @ weight`` by chunks.
+
+    x: (R, A*C) support rows; rows: (M, nn) neighbour rows of the M centers; w: (M, K, nn)
+    kernel weights (no gradient); pos: (A*K,) with ``per_kernel[a*K + j] = agg[pos]`` where
+    ``agg`` is (K*A, C) kernel-major, ``inv_pos`` its inverse; weight: (K*C, C_out).
+    -> (M, A, C_out). The per-kernel aggregate (M, A, K*C) is kept for the weight gradient;
+    the neighbour gather (M, nn, A*C) is never stored.
+    """
+
+    @staticmethod
+    def forward(ctx, x, rows, w, pos, inv_pos, weight):  # noqa: ANN001, ANN205
+        m, nn_ = rows.shape
+        k, ac = w.shape[1], x.shape[1]
+        a = pos.numel() // k
+        c = ac // a
+        out = x.new_empty(m, a, weight.shape[1])
+        per_kernel = x.new_empty(m, a * k, c)
+        for sl in row_chunks(m, (nn_ + k) * ac * x.element_size()):
+            n = sl.stop - sl.start
+            grouped = x.index_select(0, rows[sl].reshape(-1)).view(n, nn_, ac)
+            agg = torch.bmm(w[sl], grouped).view(n, k * a, c)
+            torch.index_select(agg, 1, pos, out=per_kernel[sl])
+            torch.mm(per_kernel[sl].view(n * a, k * c), weight, out=out[sl].view(n * a, -1))
+        ctx.save_for_backward(rows, w, inv_pos, weight, per_kernel)
+        ctx.support_rows = x.shape[0]
+        return out
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, grad):  # noqa: ANN001, ANN205
+        rows, w, inv_pos, weight, per_kernel = ctx.saved_tensors
+        m, a, co = grad.shape
+        nn_, k = rows.shape[1], w.shape[1]
+        c = weight.shape[0] // k
+        flat = grad.contiguous().view(m * a, co)
+        grad_x = grad_weight = None
+        if ctx.needs_input_grad[5]:
+            grad_weight = per_kernel.view(m * a, k * c).T @ flat
+        if ctx.needs_input_grad[0]:
+            grad_x = grad.new_zeros(ctx.support_rows, a * c)
+            for sl in row_chunks(m, (nn_ + 2 * k) * a * c * grad.element_size()):
+                n = sl.stop - sl.start
+                d_kernel = flat[sl.start * a : sl.stop * a] @ weight.T  # (n*A, K*C)
+                d_agg = d_kernel.view(n, a * k, c).index_select(1, inv_pos).view(n, k, a * c)
+                d_grouped = torch.bmm(w[sl].transpose(1, 2), d_agg)  # (n, nn, A*C)
+                grad_x.index_add_(0, rows[sl].reshape(-1), d_grouped.view(n * nn_, a * c))
+        return grad_x, None, None, None, None, grad_weight
+
+
+class _IntraConv(torch.autograd.Function):
+    """Fused intra (group) conv: ``out[m, a] = sum_s y[m, table[a, s]] @ weight_s`` by chunks.
+
+    y: (M, A, C); table: (A*S,) flat anchor-neighbour table whose columns are permutations;
+    inv_table: (A*S,) flat :func:`_column_inverse` of it; weight: (S*C, C_out), rows
+    (s, c) -> (M, A, C_out). The backward pass gathers the output gradient by the inverse
+    table, dz~[m, c, s] = dz[m, inv[c, s]], once per chunk and gets both gradients from it:
+    dy = dz~ @ stack_s(weight_s^T) and dweight = y^T @ dz~ (the same matmul shapes as
+    autograd's, without its 12x scatter-add).
+    """
+
+    @staticmethod
+    def forward(ctx, y, table, inv_table, weight):  # noqa: ANN001, ANN205
+        m, a, c = y.shape
+        out = y.new_empty(m, a, weight.shape[1])
+        for sl in row_chunks(m, table.numel() * c * y.element_size()):
+            n = sl.stop - sl.start
+            grouped = y[sl].index_select(1, table).view(n * a, -1)
+            torch.mm(grouped, weight, out=out[sl].view(n * a, -1))
+        ctx.save_for_backward(y, inv_table, weight)
+        return out
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, grad):  # noqa: ANN001, ANN205
+        y, inv_table, weight = ctx.saved_tensors
+        m, a, c = y.shape
+        co = weight.shape[1]
+        size = inv_table.numel() // a
+        grad = grad.contiguous()
+        need_y, need_w = ctx.needs_input_grad[0], ctx.needs_input_grad[3]
+        weight_t = weight.view(size, c, co).transpose(1, 2).reshape(size * co, c)
+        grad_y = y.new_empty(m, a, c) if need_y else None
+        grad_wt = y.new_zeros(c, size * co) if need_w else None
+        for sl in row_chunks(m, inv_table.numel() * co * y.element_size()):
+            n = sl.stop - sl.start
+            spread = grad[sl].index_select(1, inv_table).view(n * a, size * co)
+            if need_y:
+                torch.mm(spread, weight_t, out=grad_y[sl].view(n * a, c))
+            if need_w:
+                grad_wt += y[sl].view(n * a, c).T @ spread
+        grad_weight = None
+        if need_w:
+            grad_weight = grad_wt.view(c, size, co).transpose(0, 1).reshape(size * c, co)
+        return grad_y, None, None, grad_weight
+
+
 def _xavier(fan_in: int, fan_out: int) -> nn.Parameter:
     w = torch.empty(fan_in, fan_out)
     nn.init.xavier_normal_(w, gain=math.sqrt(2.0))
@@ -174,11 +301,23 @@ class SeparableLayer(nn.Module):
         skip: bool,
         negative_slope: float,
         norm_eps: float,
+        fused: bool,
     ) -> None:
         super().__init__()
         self.inter_weight = _xavier(kernel_size * in_channels, out_channels)
         self.register_buffer("kernel_perm", kernel_perm, persistent=False)
         self.register_buffer("intra_idx", intra_idx, persistent=False)
+        # flat permutation tables of the fused kernels (see _InterConv, _IntraConv)
+        if kernel_perm is not None:
+            num_anchors = kernel_perm.shape[0]
+            pos = kernel_perm * num_anchors + torch.arange(num_anchors)[:, None]
+            self.register_buffer("inter_pos", pos.reshape(-1), persistent=False)
+            self.register_buffer("inter_inv", torch.argsort(pos.reshape(-1)), persistent=False)
+        if intra_idx is not None:
+            self.register_buffer("intra_flat", intra_idx.reshape(-1), persistent=False)
+            self.register_buffer("intra_inv", _column_inverse(intra_idx).reshape(-1),
+                                 persistent=False)  # fmt: skip
+        self.fused = fused
         self.intra_weight = (
             None if intra_idx is None else _xavier(intra_idx.shape[1] * out_channels, out_channels)
         )
@@ -187,12 +326,21 @@ class SeparableLayer(nn.Module):
         self.norm_eps = norm_eps
 
     def _act_norm(self, x: torch.Tensor) -> torch.Tensor:
+        if self.fused:
+            return instance_norm_leaky_relu(x, self.norm_eps, self.negative_slope)
         return F.leaky_relu(instance_norm(x, self.norm_eps), self.negative_slope)
 
     def inter(self, feats: torch.Tensor, nbhd: Neighbourhood) -> torch.Tensor:
         """feats: (B, Q, A, C) at the support points -> (B, P, A, C_out) at the centers."""
-        b, _, a, c = feats.shape
+        b, q, a, c = feats.shape
         p = nbhd.idx.shape[1]
+        weight = self.inter_weight.to(feats)
+        if self.fused and self.kernel_perm is not None and not nbhd.weights.requires_grad:
+            rows = nbhd.idx + q * torch.arange(b, device=feats.device)[:, None, None]
+            out = _InterConv.apply(feats.reshape(b * q, a * c), rows.flatten(0, 1),
+                                   nbhd.weights.flatten(0, 1).to(feats), self.inter_pos,
+                                   self.inter_inv, weight)  # fmt: skip
+            return out.view(b, p, a, -1)
         if self.kernel_perm is None:
             grouped = gather_points(feats, nbhd.idx).permute(0, 1, 3, 2, 4)  # (B, P, A, nn, C)
             per_kernel = nbhd.weights @ grouped  # (B, P, A, K, C)
@@ -201,12 +349,17 @@ class SeparableLayer(nn.Module):
             agg = (nbhd.weights @ grouped).view(b, p, -1, a, c)  # (B, P, K, A, C)
             anchor = torch.arange(a, device=feats.device)[:, None]
             per_kernel = agg[:, :, self.kernel_perm, anchor]  # (B, P, A, K, C)
-        return per_kernel.reshape(b, p, a, -1) @ self.inter_weight.to(feats)
+        return per_kernel.reshape(b, p, a, -1) @ weight
 
     def intra(self, feats: torch.Tensor) -> torch.Tensor:
         """feats: (B, P, A, C) -> (B, P, A, C): mixes each anchor with its group neighbours."""
-        b, p, a, _ = feats.shape
-        return feats[:, :, self.intra_idx].reshape(b, p, a, -1) @ self.intra_weight.to(feats)
+        b, p, a, c = feats.shape
+        weight = self.intra_weight.to(feats)
+        if self.fused:
+            out = _IntraConv.apply(feats.reshape(b * p, a, c), self.intra_flat, self.intra_inv,
+                                   weight)  # fmt: skip
+            return out.view(b, p, a, -1)
+        return feats[:, :, self.intra_idx].reshape(b, p, a, -1) @ weight
 
     def forward(
         self, feats: torch.Tensor, nbhd: Neighbourhood, center_idx: torch.Tensor | None
@@ -257,6 +410,8 @@ class PointConvStack(nn.Module):
             and concatenated into ``feats``; interpolating (B, N, A, D) is memory-bound, so
             the budget configs use the coarsest level only.
         negative_slope, norm_eps: leaky ReLU slope and InstanceNorm epsilon.
+        fused: use the chunked conv kernels and the fused norm + activation (speed only; the
+            plain autograd composition, ``False``, computes the same to rounding).
     Input (B, N, 3) -> :class:`BackboneOutput`, features at the N points interpolated (3-NN,
     anchor-wise) from the ``feature_levels`` and concatenated: D = sum of their widths.
     """
@@ -274,6 +429,7 @@ class PointConvStack(nn.Module):
         negative_slope: float,
         norm_eps: float,
         feature_levels: Sequence[int],
+        fused: bool = True,
     ) -> None:
         super().__init__()
         if radius <= 0 or kernel_ratio <= 0 or sigma_ratio <= 0:
@@ -293,10 +449,10 @@ class PointConvStack(nn.Module):
         in_ch = 4 if input_xyz else 1
         self.layers = nn.ModuleList()
         for i, spec in enumerate(self.specs):
-            self.layers.append(
-                SeparableLayer(in_ch, spec["channels"], len(kernel), intra_idx, perm, skip=i > 0,
-                               negative_slope=negative_slope, norm_eps=norm_eps)  # fmt: skip
-            )
+            layer = SeparableLayer(in_ch, spec["channels"], len(kernel), intra_idx, perm,
+                                   skip=i > 0, negative_slope=negative_slope, norm_eps=norm_eps,
+                                   fused=fused)  # fmt: skip
+            self.layers.append(layer)
             in_ch = spec["channels"]
         # a level ends before each strided layer and at the end
         ends = [i + 1 == len(self.specs) or self.specs[i + 1]["stride"] > 1
@@ -345,10 +501,9 @@ class PointConvStack(nn.Module):
             feats = layer(feats, nbhd, center_idx)
             xyz = centers
         levels.append((xyz, feats))
-        out = torch.cat(
-            [three_nn_interpolate(points, *levels[i]) for i in self.feature_levels], dim=-1
-        )
-        return BackboneOutput(out, levels)
+        parts = [three_nn_interpolate(points, *levels[i]) for i in self.feature_levels]
+        # a cat of one (B, N, A, D) tensor would only copy it
+        return BackboneOutput(parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1), levels)
 
     def _neighbourhood(self, centers: torch.Tensor, support: torch.Tensor, spec: dict):
         r = self.radius * spec["radius"]
@@ -375,11 +530,13 @@ class EPNBackbone(PointConvStack):
         negative_slope: float = 0.01,
         norm_eps: float = 1e-5,
         feature_levels: Sequence[int] = (-1,),
+        fused: bool = True,
     ) -> None:
         if num_anchors != 60:
             raise ValueError(f"EPNBackbone: num_anchors must be 60, got {num_anchors}")
         super().__init__(radius, layers, num_anchors, kernel_layout, kernel_ratio, sigma_ratio,
-                         intra_kernel, False, negative_slope, norm_eps, feature_levels)  # fmt: skip
+                         intra_kernel, False, negative_slope, norm_eps, feature_levels,
+                         fused)  # fmt: skip
 
 
 class PointConvBackbone(PointConvStack):
@@ -401,6 +558,8 @@ class PointConvBackbone(PointConvStack):
         negative_slope: float = 0.01,
         norm_eps: float = 1e-5,
         feature_levels: Sequence[int] = (-1,),
+        fused: bool = True,
     ) -> None:
         super().__init__(radius, layers, 1, kernel_layout, kernel_ratio, sigma_ratio, 0,
-                         input_xyz, negative_slope, norm_eps, feature_levels)  # fmt: skip
+                         input_xyz, negative_slope, norm_eps, feature_levels,
+                         fused)  # fmt: skip
