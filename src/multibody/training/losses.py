@@ -16,7 +16,7 @@ from torch import nn
 
 from multibody.geometry.kabsch import weighted_kabsch
 from multibody.geometry.rotations import apply_rigid
-from multibody.geometry.sampling import knn
+from multibody.geometry.sampling import gather_points, knn
 from multibody.geometry.so3 import icosahedral_group, nearest_anchor
 
 
@@ -49,6 +49,26 @@ def dynamic_loss(
     return (weight * residual).mean()
 
 
+def _smoothness_from_neighbours(
+    masks: torch.Tensor, dist: torch.Tensor, idx: torch.Tensor, k: int, radius: float
+) -> torch.Tensor:
+    """The smoothness term over the first ``k`` of precomputed sorted neighbours (self excluded).
+
+    masks: (B, N, S); dist, idx: (B, N, K >= k) from :func:`knn` without the point itself.
+    """
+    dist, idx = dist[..., :k], idx[..., :k]
+    self_idx = torch.arange(masks.shape[1], device=masks.device).view(1, -1, 1)
+    idx = torch.where(dist <= radius, idx, self_idx)
+    neighbours = gather_points(masks, idx)  # (B, N, k, S)
+    return (neighbours - masks.unsqueeze(2)).abs().sum(-1).mean()
+
+
+def _neighbours(points: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """The k nearest other points of every point: points (B, N, 3) -> dist, idx (B, N, k)."""
+    dist, idx = knn(points, points, min(k, points.shape[1] - 1) + 1)
+    return dist[..., 1:], idx[..., 1:]
+
+
 def neighbour_smoothness(
     points: torch.Tensor, masks: torch.Tensor, k: int, radius: float
 ) -> torch.Tensor:
@@ -57,17 +77,8 @@ def neighbour_smoothness(
     Neighbours farther than ``radius`` are replaced by the point itself (no penalty), as in
     OGC's kNN and ball-query smoothness terms. points: (B, N, 3), masks: (B, N, S).
     """
-    k = min(k, points.shape[1] - 1)
-    dist, idx = knn(points, points, k + 1)
-    dist, idx = dist[..., 1:], idx[..., 1:]
-    self_idx = torch.arange(points.shape[1], device=points.device).view(1, -1, 1)
-    idx = torch.where(dist <= radius, idx, self_idx)
-    neighbours = torch.gather(
-        masks.unsqueeze(1).expand(-1, idx.shape[1], -1, -1),
-        2,
-        idx.unsqueeze(-1).expand(-1, -1, -1, masks.shape[-1]),
-    )
-    return (neighbours - masks.unsqueeze(2)).abs().sum(-1).mean()
+    dist, idx = _neighbours(points, k)
+    return _smoothness_from_neighbours(masks, dist, idx, k, radius)
 
 
 @dataclass
@@ -82,9 +93,13 @@ class SmoothnessConfig:
     ball_weight: float = 1.0
 
     def __call__(self, points: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
-        return self.knn_weight * neighbour_smoothness(
-            points, masks, self.knn, self.knn_radius
-        ) + self.ball_weight * neighbour_smoothness(points, masks, self.ball, self.ball_radius)
+        # one neighbour search serves both terms: the k nearest are a prefix of the K nearest
+        dist, idx = _neighbours(points, max(self.knn, self.ball))
+        return self.knn_weight * _smoothness_from_neighbours(
+            masks, dist, idx, self.knn, self.knn_radius
+        ) + self.ball_weight * _smoothness_from_neighbours(
+            masks, dist, idx, self.ball, self.ball_radius
+        )
 
 
 def part_mass(masks: torch.Tensor) -> torch.Tensor:
