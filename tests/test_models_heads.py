@@ -5,6 +5,7 @@ import math
 import pytest
 import torch
 
+from multibody.geometry.rotations import geodesic_angle
 from multibody.geometry.so3 import anchor_permutation, cayley_table, icosahedral_group
 from multibody.models import EPNBackbone, EquivariantMotionHead, InvariantSegHead, MultibodyNet
 from multibody.models.motion_head import masked_pool
@@ -17,11 +18,12 @@ GROUP_ELEMENTS = (3, 17, 42)
 SHIFT = torch.tensor([0.4, -0.9, 1.7], dtype=torch.float64)
 
 
-def _net(invariance="point"):
+def _net(invariance="point", readout="local"):
     torch.manual_seed(0)
     bb = EPNBackbone(0.3, LAYERS)
     seg = InvariantSegHead(bb.level_dims, 4, invariance=invariance, embed_dim=16, ffn_dim=32)
-    return MultibodyNet(bb, seg, EquivariantMotionHead(bb.out_dim, proj_dim=8)).double()
+    motion = EquivariantMotionHead(bb.out_dim, proj_dim=8, readout=readout)
+    return MultibodyNet(bb, seg, motion).double()
 
 
 def _clouds(n=128):
@@ -78,10 +80,11 @@ def test_masks_under_random_so3_rotation_change_far_less_than_non_equivariant():
     assert epn_err < 0.8 * plain_err, (epn_err, plain_err)
 
 
-def test_motion_head_follows_group_motion():
+@pytest.mark.parametrize("readout", ["local", "mean"])
+def test_motion_head_follows_group_motion(readout):
     """frame 2 = G frame 1 + t: top candidate is G, translation follows; rotations of either
     input compose as R(H x1, x2) = R H^T and R(x1, H x2) = H R."""
-    net = _net()
+    net = _net(readout=readout)
     pc1, _ = _clouds()
     group = icosahedral_group().double()
     table = cayley_table()
@@ -107,6 +110,26 @@ def test_motion_head_follows_group_motion():
         assert (moved2["rot"] - rh @ base["rot"]).abs().max() < 1e-4
         assert (moved2["rot_logits"] - base["rot_logits"][..., inv]).abs().max() < 1e-4
         assert (moved2["trans"] - (base["trans"] @ rh.T + SHIFT)).abs().max() < 1e-4
+
+
+def test_local_readout_averages_only_the_shell_around_the_best_candidate():
+    head = EquivariantMotionHead(4, proj_dim=4, readout="local")
+    group = icosahedral_group()
+    for g in (0, 29, 41):
+        angles = geodesic_angle(group[head.shell[g]], group[g].expand(13, 3, 3)).rad2deg()
+        assert sorted(angles.round().tolist()) == [0.0] + [72.0] * 12
+        peaked = torch.full((1, 1, 60), -50.0)
+        peaked[..., g] = 50.0
+        assert torch.allclose(head.read_rotation(peaked)[0, 0], group[g], atol=1e-5)
+        # far candidates are ignored: only the shell enters the average
+        far = peaked.clone()
+        far[..., head.shell.new_ones(60, dtype=torch.bool).index_fill(0, head.shell[g], False)] = 49
+        assert torch.allclose(head.read_rotation(far)[0, 0], group[g], atol=1e-5)
+        # two equal shell candidates: the rotation lies halfway (36 degrees from each)
+        two = peaked.clone()
+        two[..., head.shell[g][1]] = 50.0
+        rot = head.read_rotation(two)[0, 0]
+        assert abs(float(geodesic_angle(rot, group[g]).rad2deg()) - 36.0) < 1e-3
 
 
 def test_rotation_is_proper():

@@ -11,8 +11,14 @@ V2[idx(R_g R_b)] = V1[b] for all b. The score of candidate g is therefore the co
 read from the paper's correlation C = V1 V2^T (A x A) along the Cayley table; by
 Cauchy-Schwarz it peaks at the true g. Rotating frame 1 by H maps score(g) to the candidate
 R_g H^T, rotating frame 2 by H to H R_g, so argmax and softmax follow the input rotations
-exactly. ``rot_logits = score / T`` (T learned) and the rotation is the softmax-weighted mean
-of the candidate rotations projected onto SO(3) (SVD, det +1). This replaces the authors'
+exactly. ``rot_logits = score / T`` (T learned). The rotation (``readout``):
+``local`` (default) takes the best candidate g* and the softmax-weighted mean of the 13
+candidates around it (g* R_n for n the identity and the 12 rotations by 72 degrees, the
+group's nearest shell), projected onto SO(3) (SVD, det +1); ``mean`` averages all 60. The
+72-degree rotations are a conjugacy class of the group, so the shell around g* moves with g*
+under both input rotations and the local readout stays exactly equivariant; unlike the global
+mean it does not blend rotations 120-180 degrees apart, which a spread-out softmax does
+(measured with GT masks: docs/results.md). This replaces the authors'
 60 x 60 pairwise MLP (1.2 GMAC per frame pair), which the compute budget cannot afford.
 
 With a single anchor (non-equivariant backbone), a small MLP regresses a quaternion from the
@@ -31,11 +37,15 @@ import math
 import torch
 from torch import nn
 
-from multibody.geometry.rotations import project_to_so3, quaternion_to_matrix
-from multibody.geometry.so3 import cayley_table
+from multibody.geometry.rotations import geodesic_angle, project_to_so3, quaternion_to_matrix
+from multibody.geometry.so3 import IDENTITY_INDEX, cayley_table
 from multibody.models.common import anchors_for
 
 _POOL = ("max", "mean")
+_READOUT = ("local", "mean")
+#: rotations closer to the identity than this form the candidate shell of the local readout:
+#: the identity and the 12 rotations by 72 degrees (the next ones are at 120 degrees)
+_SHELL_ANGLE = math.radians(90.0)
 
 
 def masked_pool(feats: torch.Tensor, masks: torch.Tensor, mode: str, eps: float) -> torch.Tensor:
@@ -66,6 +76,7 @@ class EquivariantMotionHead(nn.Module):
         num_anchors: 60, or 1 for a non-equivariant backbone (quaternion regression).
         proj_dim: D' of the anchor-wise projection before the correlation.
         pool: ``max`` or ``mean`` (see :func:`masked_pool`).
+        readout: ``local`` or ``mean``, how the rotation is read from the scores (above).
         init_temperature: initial softmax temperature of the scores (learned, in log space).
         hidden_dim: hidden width of the quaternion MLP (A = 1 only).
         eps: guards mask sums and norms.
@@ -79,6 +90,7 @@ class EquivariantMotionHead(nn.Module):
         num_anchors: int = 60,
         proj_dim: int = 32,
         pool: str = "max",
+        readout: str = "local",
         init_temperature: float = 0.1,
         hidden_dim: int = 64,
         eps: float = 1e-6,
@@ -86,9 +98,12 @@ class EquivariantMotionHead(nn.Module):
         super().__init__()
         if pool not in _POOL:
             raise ValueError(f"motion_head: pool must be one of {_POOL}, got {pool!r}")
+        if readout not in _READOUT:
+            raise ValueError(f"motion_head: readout must be one of {_READOUT}, got {readout!r}")
         if init_temperature <= 0:
             raise ValueError(f"motion_head: init_temperature must be > 0, got {init_temperature}")
         self.feat_dim, self.num_anchors, self.pool, self.eps = feat_dim, num_anchors, pool, eps
+        self.readout = readout
         self.register_buffer("anchors", anchors_for(num_anchors), persistent=False)
         self.proj = nn.Linear(feat_dim, proj_dim, bias=False)
         if num_anchors > 1:
@@ -97,6 +112,10 @@ class EquivariantMotionHead(nn.Module):
             table = cayley_table()
             flat = torch.arange(num_anchors)[None, :] * num_anchors + table
             self.register_buffer("corr_index", flat, persistent=False)
+            # shell[g] = idx(R_g R_n) for the identity and the 72-degree rotations n
+            group = anchors_for(num_anchors)
+            near = geodesic_angle(group, group[IDENTITY_INDEX].expand_as(group)) < _SHELL_ANGLE
+            self.register_buffer("shell", table[:, near], persistent=False)
             self.quat = None
         else:
             self.quat = nn.Sequential(
@@ -116,6 +135,15 @@ class EquivariantMotionHead(nn.Module):
         corr = v1 @ v2.transpose(-1, -2)  # (B, S, A, A): C[b, c] = <V1[b], V2[c]>
         return corr.flatten(2)[..., self.corr_index].sum(dim=-1)
 
+    def read_rotation(self, logits: torch.Tensor) -> torch.Tensor:
+        """Rotation from candidate logits (``readout``). logits: (B, S, A) -> (B, S, 3, 3)."""
+        anchors = self.anchors.to(logits)
+        if self.readout == "mean":
+            return project_to_so3(torch.einsum("bsa,aij->bsij", logits.softmax(-1), anchors))
+        shell = self.shell[logits.argmax(dim=-1)]  # (B, S, 13) candidates around the best
+        weights = logits.gather(-1, shell).softmax(dim=-1)
+        return project_to_so3(torch.einsum("bsk,bskij->bsij", weights, anchors[shell]))
+
     def forward(
         self,
         pc1: torch.Tensor,
@@ -134,8 +162,7 @@ class EquivariantMotionHead(nn.Module):
         b, s = v1.shape[:2]
         if self.quat is None:
             logits = self.rotation_scores(v1, v2) / self.log_temperature.exp()
-            mean_rot = torch.einsum("bsa,aij->bsij", logits.softmax(dim=-1), self.anchors.to(v1))
-            rot = project_to_so3(mean_rot)
+            rot = self.read_rotation(logits)
         else:
             q = self.quat(torch.cat([v1.flatten(2), v2.flatten(2)], dim=-1))
             rot = quaternion_to_matrix(q)
