@@ -154,3 +154,26 @@ def test_sample_step_decay_schedule():
     assert lrs[0] == pytest.approx(1e-3)
     assert lrs[10] == pytest.approx(5e-4)
     assert lrs[39] == pytest.approx(2e-4)  # floored
+
+
+def test_dynamic_loss_forms_mixture_and_per_slot():
+    """mixture: || sum_s m_s (T_s p - p') || per point; per_slot: sum_s m_s || T_s p - p' || / S.
+    By the triangle inequality S * per_slot >= mixture, with equality for hard masks."""
+    pts, masks, rot, trans = two_part_scene()
+    target = pts + rigid_flow(pts, masks, rot, trans) + 0.3
+    soft = torch.full_like(masks, 0.5)
+    offsets = [pts[0] @ rot[0, s].T + trans[0, s] - target[0] for s in range(2)]
+    mixture = (0.5 * offsets[0] + 0.5 * offsets[1]).norm(dim=-1).mean()
+    per_slot = (0.5 * offsets[0].norm(dim=-1) + 0.5 * offsets[1].norm(dim=-1)).mean() / 2
+    assert dynamic_loss(pts, target, soft, rot, trans) == pytest.approx(float(mixture), rel=1e-6)
+    assert dynamic_loss(pts, target, soft, rot, trans, form="per_slot") == pytest.approx(
+        float(per_slot), rel=1e-6
+    )
+    assert 2 * per_slot > mixture
+    hard_mix = dynamic_loss(pts, target, masks, rot, trans)
+    hard_per_slot = dynamic_loss(pts, target, masks, rot, trans, form="per_slot")
+    assert float(hard_mix) == pytest.approx(2 * float(hard_per_slot), rel=1e-6)
+    with pytest.raises(ValueError, match="form"):
+        dynamic_loss(pts, target, masks, rot, trans, form="sum")
+    with pytest.raises(ValueError, match="dynamic_form"):
+        UnsupervisedLoss(dynamic_form="sum")

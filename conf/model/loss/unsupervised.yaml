@@ -3,6 +3,9 @@
 # classification term over the 60 candidate rotations).
 _target_: multibody.training.UnsupervisedLoss
 seg_weight: 10.0
+# mixture: OGC's || sum_s M_s (T_s p - p') || (what the authors' release runs); per_slot: the
+# paper's eq. 8 read literally, sum_s || M_s (T_s p - p') || (docs/results.md compares them)
+dynamic_form: mixture
 # OGC and the authors use 0.1; on our generated data 0.1 turns the masks uniform within 25
 # steps (AP 0) while 0.01 trains (docs/results.md, "What we measured while tuning")
 smooth_weight: 0.01

@@ -28,6 +28,9 @@ def part_residuals(
     return (apply_rigid(points, rot, trans) - target.unsqueeze(1)).norm(dim=-1)
 
 
+_DYNAMIC_FORMS = ("mixture", "per_slot")
+
+
 def dynamic_loss(
     points: torch.Tensor,
     target: torch.Tensor,
@@ -35,18 +38,31 @@ def dynamic_loss(
     rot: torch.Tensor,
     trans: torch.Tensor,
     beta: torch.Tensor | None = None,
+    form: str = "mixture",
 ) -> torch.Tensor:
-    """l_seg = 1/(N S) sum_i sum_s || beta_is M_is (p'_i - T_s p_i) || (the paper's eq. 8).
+    """l_seg, the dynamic loss: how well the part motions, mixed by the masks, explain the flow.
 
     points, target: (B, N, 3) with target = p + flow; masks, beta: (B, N, S); rot, trans: the
     Kabsch motions (treated as constants, as OGC and the authors do), so only masks get gradient.
+
+    ``form="mixture"`` (OGC's DynamicLoss, which the authors' release calls):
+    1/N sum_i || sum_s beta_is M_is (T_s p_i - p'_i) ||. ``form="per_slot"`` (the paper's eq. 8
+    read literally): 1/(N S) sum_i sum_s || beta_is M_is (p'_i - T_s p_i) ||. The per-slot form
+    is linear in the masks; optimising free per-point masks on our generated articulated data
+    reached AP 0.35 with it against 0.57 with the mixture form (docs/results.md).
     """
-    with torch.no_grad():
-        residual = part_residuals(points, target, rot, trans)
-    weight = masks.transpose(1, 2)
+    if form not in _DYNAMIC_FORMS:
+        raise ValueError(f"dynamic loss form must be one of {_DYNAMIC_FORMS}, got {form!r}")
+    weight = masks.transpose(1, 2)  # (B, S, N)
     if beta is not None:
         weight = weight * beta.transpose(1, 2)
-    return (weight * residual).mean()
+    if form == "per_slot":
+        with torch.no_grad():
+            residual = part_residuals(points, target, rot, trans)
+        return (weight * residual).mean()
+    with torch.no_grad():
+        offsets = apply_rigid(points, rot, trans) - target.unsqueeze(1)  # (B, S, N, 3)
+    return (weight.unsqueeze(-1) * offsets).sum(dim=1).norm(dim=-1).mean()
 
 
 def _smoothness_from_neighbours(
@@ -92,9 +108,20 @@ class SmoothnessConfig:
     ball_radius: float = 0.2
     ball_weight: float = 1.0
 
-    def __call__(self, points: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
-        # one neighbour search serves both terms: the k nearest are a prefix of the K nearest
-        dist, idx = _neighbours(points, max(self.knn, self.ball))
+    def neighbours(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The neighbour search both terms share (the k nearest are a prefix of the K nearest):
+        points (B, N, 3) -> dist, idx (B, N, K)."""
+        return _neighbours(points, max(self.knn, self.ball))
+
+    def __call__(
+        self,
+        points: torch.Tensor,
+        masks: torch.Tensor,
+        neighbours: tuple[torch.Tensor, torch.Tensor] | None = None,
+    ) -> torch.Tensor:
+        """The loss of masks (B, N, S) on points (B, N, 3); ``neighbours`` from
+        :meth:`neighbours` when the points are fixed across calls."""
+        dist, idx = self.neighbours(points) if neighbours is None else neighbours
         return self.knn_weight * _smoothness_from_neighbours(
             masks, dist, idx, self.knn, self.knn_radius
         ) + self.ball_weight * _smoothness_from_neighbours(
@@ -161,8 +188,14 @@ class UnsupervisedLoss(nn.Module):
         rot_weight: float = 1.0,
         trans_weight: float = 1.0,
         rot_ce_weight: float = 0.1,
+        dynamic_form: str = "mixture",
     ) -> None:
         super().__init__()
+        if dynamic_form not in _DYNAMIC_FORMS:
+            raise ValueError(
+                f"loss.dynamic_form must be one of {_DYNAMIC_FORMS}, got {dynamic_form!r}"
+            )
+        self.dynamic_form = dynamic_form
         self.seg_weight = seg_weight
         self.smooth_weight = smooth_weight
         self.smooth = smooth or SmoothnessConfig()
@@ -182,7 +215,7 @@ class UnsupervisedLoss(nn.Module):
         pc1, pc2 = batch["pc1"], batch["pc2"]
         target = pc1 + flow
         rot_k, trans_k = kabsch
-        seg = dynamic_loss(pc1, target, out["masks1"], rot_k, trans_k, beta)
+        seg = dynamic_loss(pc1, target, out["masks1"], rot_k, trans_k, beta, self.dynamic_form)
         smooth = 0.5 * (self.smooth(pc1, out["masks1"]) + self.smooth(pc2, out["masks2"]))
         rot, trans = motion_loss(out["rot"], out["trans"], rot_k, pc1, target, out["masks1"])
         ce = rotation_classification_loss(out["rot_logits"], rot_k, out["masks1"])
