@@ -13,10 +13,12 @@ from collections.abc import Iterator
 
 import torch
 
-CHUNK_BYTES = 1 << 21
-"""Working-set size of the chunked fused kernels (about one core's L2): gathering a chunk,
-multiplying it and dropping it while it is still in cache moves far less memory than
-materialising a 12-24x blown-up gather of a whole layer (``docs/benchmarks.md``)."""
+CHUNK_BYTES = 1 << 22
+"""Working-set size of the chunked fused kernels (4 MiB, about two cores' L2): gathering a
+chunk, multiplying it and dropping it while it is still in cache moves far less memory than
+materialising a 12-24x blown-up gather of a whole layer. Smaller chunks were no faster idle
+and much slower on a loaded 2-core machine, where every small parallel op waits for both
+threads (``docs/benchmarks.md``)."""
 
 
 def _check_points(name: str, points: torch.Tensor) -> None:
