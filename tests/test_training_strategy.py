@@ -5,6 +5,7 @@ import math
 import pytest
 import torch
 
+from multibody.data.common import PairKey
 from multibody.geometry.rotations import axis_angle_to_matrix, rigid_flow
 from multibody.training.callbacks import ConsensusReweighting, OnlineFlowUpdate
 from multibody.training.losses import (
@@ -14,6 +15,7 @@ from multibody.training.losses import (
     match_slots_to_labels,
     neighbour_smoothness,
 )
+from multibody.training.module import reverse_pair_index
 from multibody.training.schedules import sample_step_decay
 
 
@@ -177,3 +179,28 @@ def test_dynamic_loss_forms_mixture_and_per_slot():
         dynamic_loss(pts, target, masks, rot, trans, form="sum")
     with pytest.raises(ValueError, match="dynamic_form"):
         UnsupervisedLoss(dynamic_form="sum")
+
+
+def test_reverse_pair_index_finds_each_pairs_reverse_within_its_scene():
+    pairs = [PairKey("a", 0, 1), PairKey("a", 1, 0), PairKey("a", 1, 2), PairKey("b", 1, 0),
+             PairKey("b", 0, 1)]  # fmt: skip
+    assert reverse_pair_index(pairs).tolist() == [1, 0, -1, 4, 3]
+    assert reverse_pair_index([]).tolist() == []
+
+
+def test_frame_two_term_enters_l_seg():
+    """Frame 2 with a wrong segmentation raises l_seg; a correct one leaves it unchanged."""
+    pts, masks, rot, trans = two_part_scene()
+    target = pts + rigid_flow(pts, masks, rot, trans)
+    loss = UnsupervisedLoss(smooth=SmoothnessConfig(knn=2, ball=2))
+    out = {"masks1": masks, "masks2": masks, "rot": rot, "trans": trans,
+           "rot_logits": torch.zeros(1, 2, 60)}  # fmt: skip
+    batch = {"pc1": pts, "pc2": pts}
+    flow = target - pts
+    alone = loss(batch, out, flow, (rot, trans), None)["seg"]
+    exact = {"rows": torch.tensor([0]), "flow": flow, "kabsch": (rot, trans), "beta": None}
+    assert loss(batch, out, flow, (rot, trans), None, frame2=exact)["seg"] == pytest.approx(
+        float(alone), abs=1e-7
+    )
+    wrong = {**exact, "kabsch": (rot.flip(1), trans.flip(1))}
+    assert loss(batch, out, flow, (rot, trans), None, frame2=wrong)["seg"] > alone + 0.1

@@ -6,6 +6,9 @@ datamodule:
   root: ${paths.data_dir}/sapien
   subset: mbs-sapien
   flow_method: flowstep3d
+  # training pairs in both directions, as OGC's flow_preds hold them (view_sel): frame 2 of
+  # every pair then has its own flow in the memory and gets the dynamic loss too
+  train_view_pairs: [[0, 1], [1, 0], [1, 2], [2, 1], [2, 3], [3, 2]]
   num_points: ${dataset.scale.num_points}
   batch_size: 8
   eval_batch_size: 8

@@ -6,9 +6,10 @@ seg_weight: 10.0
 # mixture: OGC's || sum_s M_s (T_s p - p') || (what the authors' release runs); per_slot: the
 # paper's eq. 8 read literally, sum_s || M_s (T_s p - p') || (docs/results.md compares them)
 dynamic_form: mixture
-# OGC and the authors use 0.1; on our generated data 0.1 turns the masks uniform within 25
-# steps (AP 0) while 0.01 trains (docs/results.md, "What we measured while tuning")
-smooth_weight: 0.01
+# OGC's and the authors' weight. With the per-slot dynamic form 0.1 turned the masks uniform
+# within 25 steps (AP 0) and 0.01 was needed; with the mixture form 0.1 trains and its
+# optimum segments better (docs/results.md, "What we measured while tuning")
+smooth_weight: 0.1
 smooth:
   _target_: multibody.training.SmoothnessConfig
   knn: ${dataset.scale.smooth_knn}

@@ -252,14 +252,31 @@ class SapienDataModule(PairDataModule):
 
     Options beyond :class:`PairDataModule`'s (``flow_method``, ``num_points``, ...) are those
     of :class:`SapienDataset`. A generated dataset is written into ``subset``.
+    ``train_view_pairs`` replaces the training split's pairs only (``view_pairs`` would change
+    every split's), e.g. both directions of each pair, as OGC's ``flow_preds`` hold them.
     """
 
     layout_hint = LAYOUT_HINT
     dataset_class = SapienDataset
 
-    def __init__(self, root: str, subset: str = "mbs-sapien", **options: Any) -> None:
+    def __init__(
+        self,
+        root: str,
+        subset: str = "mbs-sapien",
+        train_view_pairs: Sequence[Sequence[int]] | None = None,
+        **options: Any,
+    ) -> None:
         super().__init__(root, subset=subset, **options)
         self.subset = subset
+        self.train_view_pairs = (
+            None if train_view_pairs is None else [(int(k), int(l)) for k, l in train_view_pairs]
+        )
+
+    def dataset_kwargs(self, split: str) -> dict[str, Any]:
+        kwargs = super().dataset_kwargs(split)
+        if split == "train" and self.train_view_pairs is not None:
+            kwargs["view_pairs"] = self.train_view_pairs
+        return kwargs
 
     def is_present(self) -> bool:
         return (self.root / self.subset / "meta.json").is_file()

@@ -7,6 +7,7 @@ rot (B, S, 3, 3) / trans (B, S, 3) mapping frame 1 onto frame 2.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -48,8 +49,8 @@ def dynamic_loss(
     ``form="mixture"`` (OGC's DynamicLoss, which the authors' release calls):
     1/N sum_i || sum_s beta_is M_is (T_s p_i - p'_i) ||. ``form="per_slot"`` (the paper's eq. 8
     read literally): 1/(N S) sum_i sum_s || beta_is M_is (p'_i - T_s p_i) ||. The per-slot form
-    is linear in the masks; optimising free per-point masks on our generated articulated data
-    reached AP 0.35 with it against 0.57 with the mixture form (docs/results.md).
+    is linear in the masks, so its optimum is a hard assignment to the best-fitting slot;
+    scripts/probe_dynamic_loss.py compares what the two prefer (docs/results.md).
     """
     if form not in _DYNAMIC_FORMS:
         raise ValueError(f"dynamic loss form must be one of {_DYNAMIC_FORMS}, got {form!r}")
@@ -210,12 +211,24 @@ class UnsupervisedLoss(nn.Module):
         flow: torch.Tensor,
         kabsch: tuple[torch.Tensor, torch.Tensor],
         beta: torch.Tensor | None,
+        frame2: dict[str, Any] | None = None,
     ) -> dict[str, torch.Tensor]:
-        """Loss terms for one batch; ``flow`` (B, N, 3) is the current flow-memory estimate."""
+        """Loss terms for one batch; ``flow`` (B, N, 3) is the current flow-memory estimate.
+
+        ``frame2`` (optional): frame 2's term, as OGC applies the dynamic loss to both frames of
+        a pair: ``rows`` (R,) of the batch, the flow (R, N, 3) of the reverse pairs, their
+        ``kabsch`` motions and ``beta``. l_seg is then the mean of the two frames' terms.
+        """
         pc1, pc2 = batch["pc1"], batch["pc2"]
         target = pc1 + flow
         rot_k, trans_k = kabsch
         seg = dynamic_loss(pc1, target, out["masks1"], rot_k, trans_k, beta, self.dynamic_form)
+        if frame2 is not None:
+            rows = frame2["rows"]
+            points2 = pc2[rows]
+            seg2 = dynamic_loss(points2, points2 + frame2["flow"], out["masks2"][rows],
+                                *frame2["kabsch"], frame2["beta"], self.dynamic_form)  # fmt: skip
+            seg = 0.5 * (seg + seg2)
         smooth = 0.5 * (self.smooth(pc1, out["masks1"]) + self.smooth(pc2, out["masks2"]))
         rot, trans = motion_loss(out["rot"], out["trans"], rot_k, pc1, target, out["masks1"])
         ce = rotation_classification_loss(out["rot_logits"], rot_k, out["masks1"])

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import lightning as L
@@ -11,10 +11,17 @@ from torch import nn
 
 from multibody.flow import FlowMemory
 from multibody.geometry.kabsch import weighted_kabsch
-from multibody.geometry.rotations import rigid_flow
+from multibody.geometry.rotations import invert_rigid, rigid_flow
 from multibody.metrics import MotionMetrics, SceneFlowMetrics, SegmentationMetrics
 from multibody.training.checkpoint_io import config_differences, restore_rng_state, rng_state
 from multibody.training.losses import SupervisedLoss, UnsupervisedLoss
+
+
+def reverse_pair_index(pairs: Sequence[Any]) -> torch.Tensor:
+    """For pair keys with ``scene, k, l`` (``multibody.data.common.PairKey``): the position of
+    each pair's reverse (scene, l, k) in the list, or -1. -> (len(pairs),) long"""
+    position = {(p.scene, p.k, p.l): i for i, p in enumerate(pairs)}
+    return torch.tensor([position.get((p.scene, p.l, p.k), -1) for p in pairs], dtype=torch.long)
 
 
 class MultibodyModule(L.LightningModule):
@@ -55,6 +62,8 @@ class MultibodyModule(L.LightningModule):
             }
         )
         self.test_results: dict[str, float] = {}
+        # index of the reverse pair (l, k) of every training pair (k, l), -1 if absent
+        self.reverse_pairs: torch.Tensor | None = None
 
     @property
     def unsupervised(self) -> bool:
@@ -113,15 +122,9 @@ class MultibodyModule(L.LightningModule):
             if self.flow_memory is None:
                 raise RuntimeError("unsupervised training needs the flow memory (setup('fit'))")
             flow = self.flow_memory.read(batch["pair_index"], batch["aug_rot"])
-            with torch.no_grad():
-                kabsch = weighted_kabsch(
-                    batch["pc1"], batch["pc1"] + flow, out["masks1"].detach().transpose(1, 2)
-                )
-            beta = None
-            if self.consensus is not None:
-                beta = self.consensus(batch["pc1"], batch["pc1"] + flow, out["rot"], out["trans"])
-            terms = self.loss(batch, out, flow, kabsch, beta)
-            extras = {"flow": flow, "kabsch": kabsch, "masks1": out["masks1"].detach()}
+            frame1 = self._frame_signal(batch["pc1"], flow, out["masks1"], out["rot"], out["trans"])
+            terms = self.loss(batch, out, *frame1, frame2=self._reverse_frame(batch, out))
+            extras = {"flow": flow, "kabsch": frame1[1], "masks1": out["masks1"].detach()}
         else:
             terms = self.loss(batch, out)
         batch_size = batch["pc1"].shape[0]
@@ -134,6 +137,39 @@ class MultibodyModule(L.LightningModule):
         )
         self.log("train/loss_step", terms["loss"].detach(), prog_bar=True, batch_size=batch_size)
         return {"loss": terms["loss"], **extras}
+
+    def _frame_signal(
+        self,
+        points: torch.Tensor,
+        flow: torch.Tensor,
+        masks: torch.Tensor,
+        rot: torch.Tensor,
+        trans: torch.Tensor,
+    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor], torch.Tensor | None]:
+        """(flow, Kabsch motions of the masks, consensus beta or None) of one frame: points,
+        flow (B, N, 3), masks (B, N, S), the motion head's rot, trans of this frame."""
+        target = points + flow
+        with torch.no_grad():
+            kabsch = weighted_kabsch(points, target, masks.detach().transpose(1, 2))
+        beta = None if self.consensus is None else self.consensus(points, target, rot, trans)
+        return flow, kabsch, beta
+
+    def _reverse_frame(self, batch: dict, out: dict[str, torch.Tensor]) -> dict[str, Any] | None:
+        """The dynamic-loss inputs of frame 2 (OGC's second term), from the memory's flow of the
+        reverse pair (l, k), for the rows of the batch whose reverse pair is in the training
+        split; None if none is. The motion head's inverse motion gives frame 2's consensus."""
+        if self.reverse_pairs is None:
+            dataset = self.trainer.datamodule.dataset("train")
+            self.reverse_pairs = reverse_pair_index(getattr(dataset, "pairs", []))
+        reverse = self.reverse_pairs.to(batch["pair_index"].device)[batch["pair_index"]]
+        rows = torch.nonzero(reverse >= 0).flatten()
+        if rows.numel() == 0:
+            return None
+        pc2 = batch["pc2"][rows]
+        flow = self.flow_memory.read(reverse[rows], batch["aug_rot"][rows])
+        rot, trans = invert_rigid(out["rot"][rows], out["trans"][rows])
+        flow, kabsch, beta = self._frame_signal(pc2, flow, out["masks2"][rows], rot, trans)
+        return {"rows": rows, "flow": flow, "kabsch": kabsch, "beta": beta}
 
     def _evaluate(self, batch: dict, split: str) -> None:
         out = self.net(batch["pc1"], batch["pc2"])
