@@ -106,15 +106,19 @@ def degenerate_scenes(n: int = N) -> list[tuple[str, np.ndarray, np.ndarray, np.
 
 
 class DegenerateScenes(PairDataset):
+    """Both directions of each scene, so the loss's frame-2 term (reverse pair) runs too."""
+
     def __init__(self, augmentation=None, seed: int = 0) -> None:
         super().__init__(augmentation, seed)
-        self.scenes = degenerate_scenes()
-        self.pairs = [PairKey(name, 0, 1) for name, *_ in self.scenes]
+        self.scenes = {name: (pc1, pc2, labels) for name, pc1, pc2, labels in degenerate_scenes()}
+        self.pairs = [PairKey(name, k, 1 - k) for name in self.scenes for k in (0, 1)]
 
     def load_pair(self, index: int) -> dict[str, np.ndarray]:
-        _, pc1, pc2, labels = self.scenes[index]
-        flow = (pc2 - pc1).astype(np.float32)
-        return {"pc1": pc1, "pc2": pc2, "segm1": labels, "segm2": labels, "flow": flow}
+        key = self.pairs[index]
+        *frames, labels = self.scenes[key.scene]
+        src, dst = frames[key.k], frames[key.l]
+        flow = (dst - src).astype(np.float32)
+        return {"pc1": src, "pc2": dst, "segm1": labels, "segm2": labels, "flow": flow}
 
 
 class DegenerateDataModule(PairDataModule):

@@ -39,7 +39,9 @@ RUN = (
     "trainer.enable_progress_bar=false",
     *TINY_NET,
     "dataset.scale.num_points=128",
-    "dataset.datamodule.batch_size=2",
+    # 5 training scenes x 6 directed pairs = 30 pairs, batches of 4: 8 steps an epoch
+    "dataset.datamodule.train_view_pairs=[[0,1],[1,0],[1,2],[2,1],[2,3],[3,2]]",
+    "dataset.datamodule.batch_size=4",
     "dataset.datamodule.eval_batch_size=4",
     "trainer.max_epochs=3",
     f"callbacks.resume_checkpoint.every_n_train_steps={EVERY}",
