@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 export PYTHONHASHSEED := 0
 
-.PHONY: install data train test bench lint baselines clean
+.PHONY: install data train test bench lint baselines reproduce-small reproduce clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +30,14 @@ bench:
 
 baselines: install
 	bash scripts/baselines.sh
+
+# the paper's tables, ablations and pilot studies on generated data -> docs/reproduction.md
+# (finished runs under logs/reproduce/<size> are kept: rerun to resume)
+reproduce-small: install
+	$(BIN)/python scripts/reproduce.py --size small
+
+reproduce: install
+	$(BIN)/python scripts/reproduce.py --size full
 
 lint:
 	$(BIN)/ruff check src tests benchmarks train.py eval.py

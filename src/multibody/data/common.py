@@ -371,6 +371,8 @@ class PairDataModule(L.LightningDataModule):
     (``flow_method``, ``num_points``, ...) is forwarded to it for every split, and one it does
     not take is refused here, at construction, naming it.
 
+    ``eval_augmentation``: applied to the val and test splits (default none), e.g. a random
+    SO(3) rotation per pair to test how a model trained on upright data generalises.
     ``min_parts``: frames with fewer distinct labels are refused (:func:`check_parts`).
     ``validate``: how many pairs of each split :meth:`setup` reads and checks up front:
     ``first`` (default; catches a systematic format error before any training step),
@@ -389,6 +391,7 @@ class PairDataModule(L.LightningDataModule):
         eval_batch_size: int | None = None,
         num_workers: int = 0,
         augmentation: Augmentation | None = None,
+        eval_augmentation: Augmentation | None = None,
         seed: int = 0,
         generate: Mapping[str, Any] | None = None,
         min_parts: int = 2,
@@ -409,6 +412,7 @@ class PairDataModule(L.LightningDataModule):
         self.eval_batch_size = eval_batch_size or batch_size
         self.num_workers = num_workers
         self.augmentation = augmentation
+        self.eval_augmentation = eval_augmentation
         self.seed = seed
         self.generate = plain_dict(generate) if generate else None
         self.dataset_options = self._checked_options(dataset_options)
@@ -480,7 +484,7 @@ class PairDataModule(L.LightningDataModule):
     def dataset(self, split: str) -> PairDataset:
         """The dataset of ``split`` (train / val / test), built on first use and cached."""
         if split not in self.datasets:
-            aug = self.augmentation if split == "train" else None
+            aug = self.augmentation if split == "train" else self.eval_augmentation
             dataset = self.make_dataset(split, aug)
             dataset.min_parts = self.min_parts
             self.datasets[split] = dataset

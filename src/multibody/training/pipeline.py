@@ -13,10 +13,12 @@ from typing import Any
 import lightning as L
 import torch
 from hydra.utils import instantiate
-from lightning.pytorch.callbacks import LearningRateMonitor
+from lightning.pytorch.callbacks import Callback, LearningRateMonitor
 from omegaconf import DictConfig, OmegaConf
 from rich.console import Console
 from rich.table import Table
+
+from multibody.metrics import SegmentationMetrics
 
 log = logging.getLogger(__name__)
 
@@ -83,6 +85,28 @@ def print_table(results: dict[str, float], title: str) -> None:
     Console().print(table)
 
 
+class PRCurveWriter(Callback):
+    """Writes ``pr_curve.json`` (recall thresholds, interpolated precision: the curve AP
+    averages) of the test split into ``output_dir``. Lightning calls callback hooks before the
+    module's own ``on_test_epoch_end``, which computes and resets the metrics, so the
+    segmentation metric that saw the test frames still holds them here."""
+
+    def __init__(self, output_dir: str | Path) -> None:
+        self.output_dir = Path(output_dir)
+
+    def on_test_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        seen = [m for m in pl_module.modules()
+                if isinstance(m, SegmentationMetrics) and int(m.frames_seen) > 0]
+        if len(seen) != 1:
+            return
+        with seen[0].sync_context():
+            recall, precision = seen[0].precision_recall_curve()
+        if trainer.is_global_zero:
+            curve = {"recall": recall.tolist(), "precision": precision.tolist()}
+            self.output_dir.mkdir(parents=True, exist_ok=True)
+            (self.output_dir / "pr_curve.json").write_text(json.dumps(curve))
+
+
 def best_checkpoint(trainer: L.Trainer) -> str | None:
     """The best checkpoint of the callback that tracks a metric (the mid-epoch recovery
     checkpoint callback tracks none), or None to test the weights in memory."""
@@ -107,7 +131,7 @@ def build(cfg: DictConfig) -> tuple[L.LightningDataModule, L.LightningModule, L.
     model = instantiate(cfg.model.module)
     model.run_config = OmegaConf.to_container(cfg, resolve=True)
     loggers = instantiate_group(cfg.get("logger"))
-    callbacks = instantiate_group(cfg.get("callbacks"))
+    callbacks = [*instantiate_group(cfg.get("callbacks")), PRCurveWriter(cfg.paths.output_dir)]
     if not loggers:
         # LearningRateMonitor refuses to run without a logger; logger=none must still work
         callbacks = [cb for cb in callbacks if not isinstance(cb, LearningRateMonitor)]

@@ -1,0 +1,481 @@
+"""Write the reproduction document from the study's finished runs.
+
+Everything in it is read from the run directories (``metrics.json``, ``job.json``,
+``pr_curve.json``, the CSV logs, ``.hydra/config.yaml``) or from the study config; the
+paper's orderings are checked on the measured numbers (:func:`check_orderings`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from multibody.report import TABLE_KEYS, Row, Run, aggregate, format_cell, read_metrics
+from multibody.reproduce import plots
+from multibody.reproduce.runner import compose_run, read_job_record
+from multibody.reproduce.study import Job, sensitivity_row
+
+Lookup = Callable[[str, str], Row | None]
+
+
+# ------------------------------------------------------------------------------ measurements
+class Results:
+    """The finished runs of a planned study, looked up by (dataset, row)."""
+
+    def __init__(self, groups: dict[str, list[Job]]) -> None:
+        self.groups = groups
+        self.jobs: dict[tuple[str, str], list[Job]] = {}
+        for jobs in groups.values():
+            for job in jobs:
+                members = self.jobs.setdefault((job.dataset, job.row), [])
+                if job not in members:
+                    members.append(job)
+
+    def runs(self, dataset: str, row: str) -> list[Job]:
+        return [job for job in self.jobs.get((dataset, row), []) if job.is_done()]
+
+    def row(self, dataset: str, row: str) -> Row | None:
+        """Mean and spread over the finished seeds of a row (None if none finished)."""
+        runs = [Run(j.run_dir, dataset, row, j.seed, read_metrics(j.run_dir / "metrics.json"))
+                for j in self.runs(dataset, row)]
+        return aggregate(runs)[0] if runs else None
+
+    def seconds(self, dataset: str, row: str) -> float | None:
+        """Mean wall seconds per finished run of a row (from ``job.json``)."""
+        times = [read_job_record(j.run_dir).get("seconds") for j in self.runs(dataset, row)]
+        times = [t for t in times if t is not None]
+        return float(np.mean(times)) if times else None
+
+    def first(self, dataset: str, row: str) -> Job | None:
+        runs = self.runs(dataset, row)
+        return runs[0] if runs else None
+
+    def total_seconds(self) -> float:
+        done = {j.run_dir: j for jobs in self.groups.values() for j in jobs if j.is_done()}
+        return sum(read_job_record(d).get("seconds", 0.0) for d in done)
+
+    def failed(self) -> list[Job]:
+        return [j for jobs in self.groups.values() for j in jobs
+                if (j.run_dir / "failed.txt").is_file() and not j.is_done()]
+
+
+def value(row: Row | None, key: str) -> float | None:
+    """Mean of ``key`` in a row, None when the row or the key is missing."""
+    if row is None or key not in row.mean or math.isnan(row.mean[key]):
+        return None
+    return row.mean[key]
+
+
+def pct(x: float | None) -> str:
+    return "-" if x is None else f"{100 * x:.1f}"
+
+
+# ----------------------------------------------------------------------------- context
+def machine() -> str:
+    """CPU model, core count, memory, OS and torch version of this machine."""
+    model = platform.processor() or "unknown CPU"
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        names = [ln.split(":", 1)[1].strip() for ln in cpuinfo.read_text().splitlines()
+                 if ln.startswith("model name")]
+        model = names[0] if names else model
+    memory = ""
+    meminfo = Path("/proc/meminfo")
+    if meminfo.is_file():
+        kib = int(meminfo.read_text().split()[1])
+        memory = f", {kib / 2**20:.0f} GiB RAM"
+    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "no GPU"
+    return (f"{model}, {os.cpu_count()} CPU cores{memory}, {gpu}; {platform.platform()}; "
+            f"Python {platform.python_version()}, torch {torch.__version__}")
+
+
+def data_summary(job: Job) -> str:
+    """Scenes / pairs per split and points per cloud of the dataset a job ran on."""
+    cfg = compose_run("train", [o for o in job.overrides if not o.startswith("ckpt_path=")],
+                      job.run_dir)
+    datamodule = instantiate(cfg.dataset.datamodule)
+    parts = []
+    for split in ("train", "val", "test"):
+        dataset = datamodule.dataset(split)
+        scenes = len({key.scene for key in dataset.pairs})
+        parts.append(f"{split} {scenes} scenes / {len(dataset)} pairs")
+    return f"{', '.join(parts)}; {cfg.dataset.scale.num_points} points per cloud"
+
+
+def run_config(job: Job) -> DictConfig | None:
+    path = job.run_dir / ".hydra" / "config.yaml"
+    return OmegaConf.load(path) if path.is_file() else None
+
+
+def epochs_trained(job: Job) -> int | None:
+    """Epochs a finished train.py run went through (from its CSV log)."""
+    epochs = [e for e, _ in plots.read_curves(job.run_dir)["train/loss_epoch"]]
+    return max(epochs) + 1 if epochs else None
+
+
+# ---------------------------------------------------------------------------- orderings
+@dataclass(frozen=True)
+class Check:
+    """One of the paper's orderings, checked on the measured numbers."""
+
+    claim: str
+    holds: bool | None
+    detail: str
+
+    def line(self) -> str:
+        verdict = ("not measured" if self.holds is None
+                   else "holds" if self.holds else "does not hold")
+        return f"- {self.claim}: **{verdict}** ({self.detail})"
+
+
+def above(claim: str, a: tuple[str, float | None], b: tuple[str, float | None],
+          margin: float = 0.0) -> Check:
+    """``a`` exceeds ``b`` by more than ``margin`` (AP fractions, shown in percent)."""
+    (name_a, x), (name_b, y) = a, b
+    if x is None or y is None:
+        return Check(claim, None, f"{name_a} {pct(x)} vs {name_b} {pct(y)}")
+    extra = f", margin {100 * margin:.0f} points" if margin else ""
+    return Check(claim, x > y + margin, f"measured {name_a} {pct(x)} vs {name_b} {pct(y)}{extra}")
+
+
+def check_orderings(cfg: DictConfig, res: Results) -> list[Check]:
+    """The paper's orderings: full model above every ablation and above the OGC-style
+    baseline; learned models far above the classical baselines on articulated data; the
+    equivariant backbone loses far less AP under rotation than the non-equivariant one."""
+    d1, d2 = cfg.table1.dataset, cfg.table2.dataset
+    full = ("ours_unsup", value(res.row(d1, "ours_unsup"), "AP"))
+    checks = [above(f"full model above ablation `{r.model}` (Table 1)", full,
+                    (r.model, value(res.row(d1, r.model), "AP")))
+              for r in cfg.table1.rows if r.model != "ours_unsup"]
+    checks.append(above("full model above the OGC-style baseline (Table 2)",
+                        ("ours_unsup", value(res.row(d2, "ours_unsup"), "AP")),
+                        ("ogc_style", value(res.row(d2, "ogc_style"), "AP"))))
+    classical = [(b, value(res.row(d2, b), "AP")) for b in cfg.baselines]
+    measured = [(b, x) for b, x in classical if x is not None]
+    best = max(measured, key=lambda bx: bx[1]) if measured else ("best baseline", None)
+    margin = float(cfg.orderings.far_margin_ap)
+    checks += [above(f"`{m}` far above every classical baseline (Table 2)",
+                     (m, value(res.row(d2, m), "AP")), best, margin)
+               for m in cfg.table2.models]
+    checks += rotation_checks(cfg, res)
+    return checks
+
+
+def rotation_drop(cfg: DictConfig, res: Results, net: str) -> float | None:
+    """AP lost from all frames to randomly rotated all frames (pilot a), as a fraction."""
+    g = cfg.pilot_a
+    upright = value(res.row(g.dataset, f"pilot_a_{net}_all"), "AP")
+    rotated = value(res.row(g.dataset, f"pilot_a_{net}_{g.test_rotation}"), "AP")
+    return None if upright is None or rotated is None else upright - rotated
+
+
+def rotation_checks(cfg: DictConfig, res: Results) -> list[Check]:
+    """Each equivariant backbone of pilot (a) against the non-equivariant ``pointconv``."""
+    ratio = float(cfg.orderings.far_ratio)
+    base = rotation_drop(cfg, res, "pointconv")
+    checks = []
+    for net in (n for n in cfg.pilot_a.nets if n != "pointconv"):
+        drop = rotation_drop(cfg, res, net)
+        claim = (f"`{net}` loses far less AP under random rotation than `pointconv` "
+                 f"(pilot a; at most {ratio:g} x its loss)")
+        detail = f"measured AP loss {pct(drop)} vs {pct(base)} points"
+        holds = None if drop is None or base is None else drop <= ratio * max(base, 0.0)
+        checks.append(Check(claim, holds, detail))
+    return checks
+
+
+# ------------------------------------------------------------------------------ tables
+def metric_table(rows: Sequence[tuple[str, Row | None, float | None, str]]) -> list[str]:
+    """``| label | runs | AP ... EPE3D | paper AP | s/run |`` from (label, row, seconds,
+    paper AP text) tuples."""
+    head = ["| row | runs | " + " | ".join(TABLE_KEYS) + " | paper AP | s / run |",
+            "|---|---:|" + "---:|" * (len(TABLE_KEYS) + 2)]
+    lines = []
+    for label, row, seconds, paper in rows:
+        cells = ["-"] * len(TABLE_KEYS) if row is None else [format_cell(row, k)
+                                                             for k in TABLE_KEYS]
+        runs = 0 if row is None else row.n_runs
+        secs = "-" if seconds is None else f"{seconds:.0f}"
+        lines.append(f"| {label} | {runs} | " + " | ".join(cells) + f" | {paper} | {secs} |")
+    return head + lines
+
+
+def paper_ap(cfg: DictConfig, dataset: str, model: str) -> str:
+    x = OmegaConf.select(cfg, f"paper.ap.{dataset}.{model}")
+    return "-" if x is None else f"{x:.1f}"
+
+
+def commands(jobs: Sequence[Job]) -> list[str]:
+    """The exact command of every run of a group, in a collapsed block."""
+    lines = ["<details><summary>exact commands</summary>", "", "```bash"]
+    for job in dict.fromkeys(jobs):
+        lines.append(read_job_record(job.run_dir).get("command") or job.command())
+    return [*lines, "```", "", "</details>", ""]
+
+
+def dataset_table(cfg: DictConfig, res: Results, dataset: str, models: Sequence[str]
+                  ) -> list[str]:
+    rows = [(m, res.row(dataset, m), res.seconds(dataset, m), paper_ap(cfg, dataset, m))
+            for m in [*models, *cfg.baselines]]
+    return metric_table(rows)
+
+
+class Writer:
+    """Builds the markdown document section by section; figures go to ``figures``."""
+
+    def __init__(self, cfg: DictConfig, res: Results, doc: Path, seeds: int) -> None:
+        self.cfg, self.res, self.doc, self.seeds = cfg, res, Path(doc), seeds
+        self.figures = self.doc.parent / self.doc.stem
+        self.lines: list[str] = []
+        self.summaries: dict[str, str] = {}
+
+    def add(self, *lines: str) -> None:
+        self.lines.extend(lines)
+
+    def image(self, path: Path, alt: str) -> None:
+        self.add(f"![{alt}]({path.relative_to(self.doc.parent).as_posix()})", "")
+
+    def data_line(self, dataset: str) -> None:
+        if dataset not in self.summaries:
+            jobs = [j for (d, _), js in self.res.jobs.items() if d == dataset for j in js
+                    if j.is_done()]
+            # a run on the dataset's own pairs, not pilot (a)'s first-frame subset
+            jobs.sort(key=lambda j: any("view_pairs" in o for o in j.overrides))
+            self.summaries[dataset] = data_summary(jobs[0]) if jobs else "not run"
+        self.add(f"Data (`dataset={dataset}`): {self.summaries[dataset]}.", "")
+
+    def pr_figure(self, dataset: str, models: Sequence[str]) -> None:
+        curves = {}
+        for model in [*models, *self.cfg.baselines]:
+            job = self.res.first(dataset, model)
+            curve = plots.read_pr_curve(job.run_dir) if job else None
+            if curve:
+                curves[model] = curve
+        if curves:
+            path = plots.plot_pr_curves(curves, self.figures / f"pr_{dataset}.png",
+                                        f"{dataset}: test precision-recall (first seed)")
+            self.image(path, f"precision-recall curves on {dataset}")
+
+    # ------------------------------------------------------------------------ sections
+    def header(self, size: str, command: str) -> None:
+        self.add(
+            "# Reproduction study", "",
+            f"Generated by `{command}` (size `{size}`) on "
+            f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC. Do not edit by hand: rerun "
+            "the command (finished runs are kept, so it only redoes what is missing).", "",
+            f"- Machine: {machine()}",
+            f"- Wall time of all runs: {self.res.total_seconds() / 60:.1f} min",
+            f"- Seeds: {self.seeds} per Table 2 learned row, {self.cfg.other_seeds} per other "
+            f"learned row, starting at {self.cfg.seed}; mean ± sample std over seeds",
+            f"- Budget of every training run: `{' '.join(self.cfg.overrides.train) or '-'}`",
+            "- AP, PQ, F1, Pre, Rec, mIoU, RI in percent, EPE3D in scene units (the EPE3D of "
+            "a classical baseline is that of the cold-start flow it clusters)", "")
+        failed = self.res.failed()
+        if failed:
+            self.add("**Failed runs** (see their `failed.txt`): "
+                     + ", ".join(f"`{j.run_dir}`" for j in failed), "")
+
+    def table2(self) -> None:
+        g = self.cfg.table2
+        self.add("## Table 2 analogue: articulated objects", "")
+        self.data_line(g.dataset)
+        self.add(*dataset_table(self.cfg, self.res, g.dataset, g.models), "",
+                 "The paper's AP of `ogc_style` is OGC's own (Table 2); ours is the OGC-style "
+                 "recipe (non-equivariant backbone, fixed cold-start flow, no consensus).", "")
+        self.pr_figure(g.dataset, g.models)
+        runs = {m: job.run_dir for m in g.models if (job := self.res.first(g.dataset, m))}
+        if runs:
+            path = plots.plot_training_curves(runs, self.figures / "training_curves.png")
+            self.image(path, "training curves")
+        self.renders()
+        self.add(*commands(self.res.groups["table2"]))
+
+    def renders(self) -> None:
+        job = self.res.first(self.cfg.table2.dataset, "ours_unsup")
+        if job is None or int(self.cfg.renders.scenes) < 1:
+            return
+        pngs = plots.render_scenes(job.run_dir, self.figures / "renders",
+                                   int(self.cfg.renders.scenes), int(self.cfg.renders.dpi))
+        self.add("Segmentation renders of the first test scenes by `ours_unsup` (first seed): "
+                 "frames 1 and 2 by predicted part with motion arrows, and by ground truth.", "")
+        for png in pngs:
+            self.image(png, png.stem)
+
+    def table1(self) -> None:
+        g = self.cfg.table1
+        self.add("## Table 1 analogue: ablations", "")
+        self.data_line(g.dataset)
+        rows = [(f"{r.label} (`{r.model}`)", self.res.row(g.dataset, r.model),
+                 self.res.seconds(g.dataset, r.model),
+                 f"{self.cfg.paper.table1_ap[r.model]:.1f}") for r in g.rows]
+        self.add(*metric_table(rows), "", *self.consensus_note(), *commands(
+            self.res.groups["table1"]))
+
+    def consensus_note(self) -> list[str]:
+        """Whether the budget let the consensus act (it starts after its warm-up epochs)."""
+        job = self.res.first(self.cfg.table1.dataset, "ours_unsup")
+        cfg = run_config(job) if job else None
+        epochs = epochs_trained(job) if job else None
+        if cfg is None or epochs is None:
+            return []
+        warmup = int(cfg.callbacks.consensus_reweighting.warmup_epochs)
+        start = int(cfg.callbacks.online_flow_update.start_epoch)
+        return [f"The full model trained {epochs} epoch(s); the online flow update starts at "
+                f"epoch {start} and the consensus after {warmup} warm-up epoch(s), so "
+                f"consensus acted in {max(0, epochs - warmup)} epoch(s) of this budget.", ""]
+
+    def table34(self) -> None:
+        g = self.cfg.table34
+        self.add("## Tables 3 / 4 analogues: rooms, single-view rooms, traffic", "")
+        for dataset in g.datasets:
+            self.add(f"### {dataset}", "")
+            self.data_line(dataset)
+            self.add(*dataset_table(self.cfg, self.res, dataset, g.models), "")
+            self.pr_figure(dataset, g.models)
+        self.add(*commands(self.res.groups["table34"]))
+
+    def pilot_a(self) -> None:
+        g = self.cfg.pilot_a
+        rot = g.test_rotation
+        self.add(
+            "## Pilot study (a): generalisation of the segmentation head", "",
+            f"`model={g.model}` (supervised: the comparison isolates the backbone's invariance "
+            f"from the unsupervised objective) trained on the pairs {list(g.train_pairs)} only "
+            "(frame 0 as the first frame: our generated objects have no canonical pose, every "
+            "frame is seen by its own upright camera, so 'first frames' is the subset, not a "
+            "pose), then tested on those pairs, on all test pairs, and on all test pairs "
+            f"with a random `{rot}` rotation of each pair "
+            "(`dataset.datamodule.eval_augmentation`).", "")
+        self.data_line(g.dataset)
+        self.add(f"| net | AP first frames | AP all frames | AP all, {rot} | AP lost | "
+                 f"Pre / Rec all | Pre / Rec {rot} |", "|---|---:|---:|---:|---:|---:|---:|")
+        for net in g.nets:
+            first = self.res.row(g.dataset, f"pilot_a_{net}")
+            upright = self.res.row(g.dataset, f"pilot_a_{net}_all")
+            rotated = self.res.row(g.dataset, f"pilot_a_{net}_{rot}")
+            drop = rotation_drop(self.cfg, self.res, net)
+            pr = [f"{pct(value(r, 'Pre'))} / {pct(value(r, 'Rec'))}" for r in (upright, rotated)]
+            self.add(f"| `{net}` | {pct(value(first, 'AP'))} | {pct(value(upright, 'AP'))} | "
+                     f"{pct(value(rotated, 'AP'))} | {pct(drop)} | {pr[0]} | {pr[1]} |")
+        self.add("", *commands(self.res.groups["pilot_a"]))
+
+    def pilot_c(self) -> None:
+        g = self.cfg.pilot_c
+        self.add(
+            "## Pilot study (c): generalisation of the motion head", "",
+            f"The motion head alone on ground-truth masks, targets the Kabsch motions of the "
+            f"ground-truth flow, {g.steps} steps of batch {g.batch_size} (lr {g.lr}; backbone "
+            f"{'trained too' if g.train_backbone else 'frozen at its seeded initialisation'}) "
+            "on the train categories; mean angular error over parts on the train split (seen "
+            "categories) and on the test split (unseen categories). Paper: the equivariant "
+            "head's error grows by less than 2 degrees, the non-equivariant one's from 5.69 "
+            "to 20.77 degrees.", "",
+            "| net | RotErr seen (deg) | RotErr unseen (deg) | increase | TransErr unseen |",
+            "|---|---:|---:|---:|---:|")
+        for net in g.nets:
+            row = self.res.row(g.dataset, f"pilot_c_{net}")
+            seen, unseen = value(row, "RotErr_train"), value(row, "RotErr_test")
+            inc = None if seen is None or unseen is None else unseen - seen
+            cells = ["-" if x is None else f"{x:.2f}"
+                     for x in (seen, unseen, inc, value(row, "TransErr_test"))]
+            self.add(f"| `{net}` | " + " | ".join(cells) + " |")
+        self.add("", *commands(self.res.groups["pilot_c"]))
+
+    def sensitivity(self) -> None:
+        g = self.cfg.sensitivity
+        values = np.full((len(g.alpha), len(g.tau)), np.nan)
+        for i, alpha in enumerate(g.alpha):
+            for j, tau in enumerate(g.tau):
+                ap = value(self.res.row(g.dataset, sensitivity_row(alpha, tau)), "AP")
+                values[i, j] = np.nan if ap is None else ap
+        self.add("## Sensitivity to alpha and tau", "",
+                 f"`model={g.model}` on `{g.dataset}`, test AP (%) of each grid cell "
+                 f"({self.cfg.other_seeds} seed(s) each).", "")
+        path = plots.plot_heatmap(values, list(g.alpha), list(g.tau),
+                                  self.figures / "alpha_tau.png")
+        self.image(path, "alpha x tau heat-map of test AP")
+        self.add("| alpha / tau | " + " | ".join(str(t) for t in g.tau) + " |",
+                 "|---|" + "---:|" * len(g.tau))
+        for alpha, row in zip(g.alpha, values, strict=True):
+            cells = [pct(None if np.isnan(x) else float(x)) for x in row]
+            self.add(f"| {alpha} | " + " | ".join(cells) + " |")
+        self.add("")
+        self.add(*commands(self.res.groups["sensitivity"]))
+
+    def complexity(self) -> None:
+        paper = self.cfg.paper
+        g = self.cfg.complexity
+        self.add("## Complexity", "",
+                 f"`benchmarks/complexity.py`: one forward of one {g.points}-point frame pair "
+                 f"(radius {g.radius}, {g.slots} slots). Paper: {paper.params / 1e6:.2f}M "
+                 f"parameters, {paper.gflops} GFLOPs.", "",
+                 "| net | params | GFLOPs | backbone GFLOPs | within the paper's budget |",
+                 "|---|---:|---:|---:|---|")
+        for job in self.res.groups["complexity"]:
+            if not job.is_done():
+                continue
+            m = read_metrics(job.run_dir / "metrics.json")
+            ok = m["params"] <= paper.params and m["gflops"] <= paper.gflops
+            self.add(f"| `{job.row}` | {m['params'] / 1e6:.3f}M | {m['gflops']:.3f} | "
+                     f"{m['backbone_gflops']:.3f} | {'yes' if ok else 'no'} |")
+        self.add("", *commands(self.res.groups["complexity"]))
+
+    def differences(self, checks: Sequence[Check]) -> None:
+        """The orderings, then what differs from the paper's setting, from the configs."""
+        self.add("## Where our numbers differ from the paper's and why", "",
+                 "The paper's orderings, checked on the numbers above:", "",
+                 *(c.line() for c in checks), "")
+        job = self.res.first(self.cfg.table2.dataset, "ours_unsup")
+        epochs = epochs_trained(job) if job else None
+        baseline = self.res.row(self.cfg.table2.dataset, self.cfg.baselines[0])
+        flow_epe = value(baseline, "EPE3D")
+        self.add(
+            "What differs from the paper's setting:", "",
+            "- Data: generated objects, rooms and street scans in the published layouts, "
+            "with a simulated imperfect cold-start flow (EPE3D "
+            f"{'-' if flow_epe is None else f'{flow_epe:.4f}'} on the articulated test split) "
+            "instead of FlowStep3D's on SAPIEN / OGC-DR / KITTI-SF; object categories, part "
+            "counts and point sampling differ.",
+            f"- Scale: {self.summaries.get(self.cfg.table2.dataset, 'see the tables')} "
+            "on the articulated data, against the paper's full SAPIEN split.",
+            f"- Budget: the full model trained {epochs if epochs is not None else '-'} "
+            "epoch(s) per run here (`" + " ".join(self.cfg.overrides.train) + "`), the paper "
+            "40 epochs of batch 8; short runs favour whatever learns fastest, and the online "
+            "flow update and the consensus act only in the later epochs.",
+            f"- Seeds: {self.seeds} per main row and {self.cfg.other_seeds} per other row; an "
+            "ordering within one seed's spread is not evidence either way.", "")
+        not_holding = [c for c in checks if c.holds is False]
+        if not_holding:
+            self.add(f"{len(not_holding)} of {len(checks)} orderings do not hold at this "
+                     "size; the list above gives the measured numbers of each.", "")
+
+    def text(self) -> str:
+        return "\n".join(self.lines).rstrip() + "\n"
+
+
+def write_document(cfg: DictConfig, groups: dict[str, list[Job]], doc: Path, seeds: int,
+                   command: str) -> Path:
+    """Write ``doc`` (and its figures under ``<doc dir>/<doc stem>/``) from the finished runs
+    of the planned ``groups``; sections of groups not planned are left out."""
+    res = Results(groups)
+    writer = Writer(cfg, res, doc, seeds)
+    writer.header(str(cfg.size), command)
+    for group in groups:
+        getattr(writer, group)()
+    if {"table1", "table2", "pilot_a"} & set(groups):
+        writer.differences(check_orderings(cfg, res))
+    doc = Path(doc)
+    doc.parent.mkdir(parents=True, exist_ok=True)
+    doc.write_text(writer.text())
+    return doc
+

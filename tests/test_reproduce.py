@@ -1,0 +1,152 @@
+"""The reproduction study (scripts/reproduce.py): its plan, the test-time rotation and the
+PR-curve dump it relies on, and the whole study end to end at smoke size (tiny data and
+networks, one training step per row)."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from multibody.data.common import Augmentation
+from multibody.data.sapien import SapienDataModule
+from multibody.reproduce.cli import estimate_seconds
+from multibody.reproduce.cli import main as reproduce
+from multibody.reproduce.document import Check, above
+from multibody.reproduce.motion_probe import gt_masks
+from multibody.reproduce.study import GROUPS, Planner, load_study_config, unique_jobs
+
+#: every section the document must have when all groups run
+SECTIONS = (
+    "## Table 2 analogue", "## Table 1 analogue", "## Tables 3 / 4 analogues", "### rooms",
+    "### rooms_single_view", "### traffic", "## Pilot study (a)", "## Pilot study (c)",
+    "## Sensitivity to alpha and tau", "## Complexity",
+    "## Where our numbers differ from the paper's and why",
+)
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory) -> dict[str, Path]:
+    """The whole study at smoke size, once for the module (about a minute on 2 cores)."""
+    root = tmp_path_factory.mktemp("reproduce")
+    paths = {"out": root / "runs", "data": root / "data", "doc": root / "docs" / "repro.md"}
+    argv = ["--size", "smoke", "--out", str(paths["out"]), "--data-dir", str(paths["data"]),
+            "--doc", str(paths["doc"])]
+    paths["status"] = reproduce(argv)
+    paths["argv"] = argv
+    return paths
+
+
+@pytest.mark.slow
+def test_smoke_study_writes_every_table_plot_and_ordering(smoke):
+    assert smoke["status"] == 0, "a run of the smoke study failed (see its failed.txt)"
+    text = smoke["doc"].read_text()
+    for section in SECTIONS:
+        assert section in text, f"the document lacks {section!r}"
+    # every embedded figure exists, and the four kinds of plot are there
+    images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
+    for image in images:
+        assert (smoke["doc"].parent / image).is_file(), f"missing figure {image}"
+    names = " ".join(images)
+    for kind in ("pr_articulated.png", "alpha_tau.png", "training_curves.png", "renders/"):
+        assert kind in names, f"no {kind} figure embedded"
+    # every ordering got a verdict from measured numbers
+    verdicts = re.findall(r"\*\*(holds|does not hold|not measured)\*\* \(measured", text)
+    assert len(verdicts) >= 9 and "not measured" not in verdicts
+    # every planned row finished: no empty AP cell in the Table 2 rows
+    table2 = text.split("## Table 2 analogue")[1].split("##")[0]
+    rows = [line for line in table2.splitlines() if line.startswith("| ") and "runs" not in line]
+    assert len(rows) == 7 and all(line.split("|")[3].strip() != "-" for line in rows)
+    assert "Machine:" in text and "exact commands" in text
+
+
+@pytest.mark.slow
+def test_pr_curves_average_to_the_reported_ap(smoke):
+    curves = sorted(smoke["out"].glob("*/*/*/pr_curve.json"))
+    assert len(curves) >= 20  # every train and eval run of the study
+    for path in curves:
+        precision = json.loads(path.read_text())["precision"]
+        ap = json.loads((path.parent / "metrics.json").read_text())["AP"]
+        assert np.mean(precision) == pytest.approx(ap, abs=1e-6), path
+
+
+@pytest.mark.slow
+def test_rerun_skips_finished_runs_and_redoes_a_missing_one(smoke, capsys):
+    only = [*smoke["argv"], "--only", "complexity"]
+    finished = smoke["out"] / "complexity" / "epn" / "job.json"
+    stamp = json.loads(finished.read_text())["finished"]
+    assert reproduce(only) == 0
+    assert "3 of 3 runs already done; running 0" in capsys.readouterr().out
+    assert json.loads(finished.read_text())["finished"] == stamp
+    (finished.parent / "metrics.json").unlink()
+    assert reproduce(only) == 0
+    assert "2 of 3 runs already done; running 1" in capsys.readouterr().out
+    assert (finished.parent / "metrics.json").is_file()
+
+
+@pytest.mark.slow
+def test_eval_augmentation_rotates_val_and_test_pairs_only(smoke):
+    root = smoke["data"] / "repro_smoke" / "articulated"
+    plain = SapienDataModule(str(root), num_points=128)
+    rotated = SapienDataModule(str(root), num_points=128,
+                               eval_augmentation=Augmentation(rotation="so3"))
+    for split in ("val", "test"):
+        a, b = plain.dataset(split)[0], rotated.dataset(split)[0]
+        rot = b["aug_rot"]
+        assert not torch.allclose(rot, torch.eye(3))
+        torch.testing.assert_close(rot @ rot.T, torch.eye(3), atol=1e-5, rtol=0)
+        for key in ("pc1", "pc2", "flow"):
+            torch.testing.assert_close(b[key], a[key] @ rot.T, atol=1e-5, rtol=0)
+        assert torch.equal(a["segm1"], b["segm1"])
+    torch.testing.assert_close(rotated.dataset("train")[0]["pc1"], plain.dataset("train")[0]["pc1"])
+    # the same pair gets the same rotation every time (seeded by index): tests repeat
+    torch.testing.assert_close(rotated.dataset("test")[0]["aug_rot"],
+                               SapienDataModule(str(root), num_points=128,
+                                                eval_augmentation=Augmentation(rotation="so3"))
+                               .dataset("test")[0]["aug_rot"])
+
+
+def test_plan_shares_runs_orders_evals_after_training_and_seeds_main_rows(tmp_path):
+    cfg = load_study_config("small")
+    plan = Planner(cfg, tmp_path).plan(GROUPS)
+    jobs = unique_jobs(plan)
+    full = [j for j in plan["table1"] if j.row == "ours_unsup"]
+    assert full and full[0].run_dir in {j.run_dir for j in plan["table2"]}
+    assert len({j.run_dir for j in jobs}) == len(jobs)
+    trained = {j.run_dir: i for i, j in enumerate(jobs)}
+    for i, job in enumerate(jobs):
+        if job.checkpoint_of is not None:
+            assert trained[job.checkpoint_of] < i, f"{job.row} runs before its training run"
+    seeds = {j.seed for j in plan["table2"] if j.row == "ogc_style"}
+    assert seeds == {10, 11, 12}
+    budget = list(cfg.overrides.train)
+    for job in (j for j in jobs if j.kind == "train"):
+        assert all(o in job.overrides for o in budget), job.row
+    # the small size must fit the issue's 90 minutes by its own per-run estimates
+    assert estimate_seconds(cfg, jobs) <= 90 * 60
+    with pytest.raises(ValueError, match="unknown study group.*table2"):
+        Planner(cfg, tmp_path).plan(["table9"])
+    with pytest.raises(FileNotFoundError, match="sizes: .*small"):
+        load_study_config("huge")
+
+
+def test_ordering_checks_follow_the_numbers():
+    assert above("c", ("a", 0.5), ("b", 0.3)).holds is True
+    assert above("c", ("a", 0.5), ("b", 0.3), margin=0.25).holds is False
+    missing = above("c", ("a", None), ("b", 0.3))
+    assert missing.holds is None and "not measured" in missing.line()
+    line = above("c", ("a", 0.2), ("b", 0.3)).line()
+    assert line == "- c: **does not hold** (measured a 20.0 vs b 30.0)"
+    assert Check("c", True, "x").line() == "- c: **holds** (x)"
+
+
+def test_motion_probe_masks_are_one_hot_and_refuse_labels_beyond_the_slots():
+    masks = gt_masks(torch.tensor([[1, 2, 2, 3]]), 4)
+    assert masks.shape == (1, 4, 4) and torch.equal(masks.sum(-1), torch.ones(1, 4))
+    assert masks[0, :, 1].tolist() == [0, 1, 1, 0]
+    with pytest.raises(ValueError, match="1..2"):
+        gt_masks(torch.tensor([[1, 3]]), 2)
