@@ -121,6 +121,10 @@ def test_consensus_inactive_during_warmup():
     FakeTrainer.current_epoch = 2
     consensus.on_train_epoch_start(FakeTrainer(), None)
     assert consensus(pts, pts, rot, trans) is not None
+    # a run resumed mid-epoch after the warm-up starts with consensus on (no epoch start)
+    resumed = ConsensusReweighting(tau=1.0, warmup_epochs=2)
+    resumed.on_train_start(FakeTrainer(), None)
+    assert resumed(pts, pts, rot, trans) is not None
 
 
 def test_smoothness_zero_for_constant_masks_and_penalises_salt_noise():

@@ -11,6 +11,10 @@ datamodule:
   batch_size: 4
   eval_batch_size: 4
   num_workers: 0
+  # a street scene may hold only static background: one part is a valid frame
+  min_parts: 1
+  # pairs read at setup to catch bad files early: none | first | all
+  validate: first
   seed: ${seed}
   augmentation:
     _target_: multibody.data.common.Augmentation

@@ -11,6 +11,10 @@ datamodule:
   batch_size: 8
   eval_batch_size: 8
   num_workers: 0
+  # a frame with fewer distinct parts is a data error (docs/reliability.md)
+  min_parts: 2
+  # pairs read at setup to catch bad files early: none | first | all
+  validate: first
   seed: ${seed}
   augmentation:
     _target_: multibody.data.common.Augmentation

@@ -158,8 +158,15 @@ class ConsensusReweighting(L.Callback):
         if isinstance(pl_module, MultibodyModule) and self.tau is not None:
             pl_module.consensus = self
 
-    def on_train_epoch_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+    def _update(self, trainer: L.Trainer) -> None:
         self.active = self.tau is not None and trainer.current_epoch >= self.warmup_epochs
+
+    def on_train_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        # a run resumed mid-epoch gets no on_train_epoch_start for the epoch it resumes in
+        self._update(trainer)
+
+    def on_train_epoch_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        self._update(trainer)
 
     def weights(
         self, points: torch.Tensor, target: torch.Tensor, rot: torch.Tensor, trans: torch.Tensor
