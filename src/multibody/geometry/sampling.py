@@ -13,12 +13,13 @@ from collections.abc import Iterator
 
 import torch
 
-CHUNK_BYTES = 1 << 22
-"""Working-set size of the chunked fused kernels (4 MiB, about two cores' L2): gathering a
-chunk, multiplying it and dropping it while it is still in cache moves far less memory than
-materialising a 12-24x blown-up gather of a whole layer. Smaller chunks were no faster idle
-and much slower on a loaded 2-core machine, where every small parallel op waits for both
-threads (``docs/benchmarks.md``)."""
+CHUNK_BYTES = 1 << 24
+"""Working-set size of the chunked fused kernels (16 MiB). Gathering a chunk, multiplying it
+and dropping it moves far less memory than materialising and keeping a 12-24x blown-up
+gather of a whole layer. Measured on the 2-core VM (``docs/benchmarks.md``): at 2 threads
+16 MiB beat 4 MiB and 64 MiB, and every chunk op is an OpenMP parallel region that stalls
+when another process holds a core, so fewer, larger chunks also degrade far less on a
+loaded machine; 4 MiB was ~10% faster with a single thread."""
 
 
 def _check_points(name: str, points: torch.Tensor) -> None:
