@@ -59,13 +59,17 @@ def read_epoch_losses(run_dir: Path) -> list[float]:
 def test_tiny_unsupervised_run_lowers_the_loss_and_raises_ap(tmp_path):
     """The default model on 24 generated articulated scenes, 6 epochs on 2 CPU cores.
 
-    Measured (test split = unseen categories, deterministic on CPU): AP 0.000 -> 0.245,
-    PQ 0.000 -> 0.112, mIoU 0.225 -> 0.335, RI 0.498 -> 0.615.
+    Measured in session 1 with the split's default pairs (test split = unseen categories):
+    AP 0.000 -> 0.245, PQ 0.000 -> 0.112, mIoU 0.225 -> 0.335, RI 0.498 -> 0.615. With
+    ``dynamic_form=mixture smooth_weight=0.1`` this run reached AP 0.006 (docs/results.md).
     """
     data = tmp_path / "articulated"
     common = [
         f"dataset.datamodule.root={data}",
         "dataset.datamodule.generate.scenes=24",
+        # 3 pairs a scene as before the two-direction default (CI time); (0, 1) has its
+        # reverse, so both the two-frame and the one-frame dynamic loss are exercised
+        "dataset.datamodule.train_view_pairs=[[0,1],[1,0],[2,3]]",
         "model.module.optimizer.lr=1e-3",
         *FAST,
     ]

@@ -171,12 +171,14 @@ def test_dynamic_loss_forms_mixture_and_per_slot():
     offsets = [pts[0] @ rot[0, s].T + trans[0, s] - target[0] for s in range(2)]
     mixture = (0.5 * offsets[0] + 0.5 * offsets[1]).norm(dim=-1).mean()
     per_slot = (0.5 * offsets[0].norm(dim=-1) + 0.5 * offsets[1].norm(dim=-1)).mean() / 2
-    assert dynamic_loss(pts, target, soft, rot, trans) == pytest.approx(float(mixture), rel=1e-6)
+    assert dynamic_loss(pts, target, soft, rot, trans, form="mixture") == pytest.approx(
+        float(mixture), rel=1e-6
+    )
     assert dynamic_loss(pts, target, soft, rot, trans, form="per_slot") == pytest.approx(
         float(per_slot), rel=1e-6
     )
     assert 2 * per_slot > mixture
-    hard_mix = dynamic_loss(pts, target, masks, rot, trans)
+    hard_mix = dynamic_loss(pts, target, masks, rot, trans, form="mixture")
     hard_per_slot = dynamic_loss(pts, target, masks, rot, trans, form="per_slot")
     assert float(hard_mix) == pytest.approx(2 * float(hard_per_slot), rel=1e-6)
     with pytest.raises(ValueError, match="form"):

@@ -6,9 +6,11 @@ datamodule:
   root: ${paths.data_dir}/sapien
   subset: mbs-sapien
   flow_method: flowstep3d
-  # training pairs in both directions, as OGC's flow_preds hold them (view_sel): frame 2 of
-  # every pair then has its own flow in the memory and gets the dynamic loss too
-  train_view_pairs: [[0, 1], [1, 0], [1, 2], [2, 1], [2, 3], [3, 2]]
+  # training pairs (null: the split's default (0,1), (1,2), (2,3)). Both directions, as OGC's
+  # flow_preds hold them, give frame 2 of each pair its own flow and so the dynamic loss too:
+  # [[0, 1], [1, 0], [1, 2], [2, 1], [2, 3], [3, 2]] (twice the pairs per epoch; untested at
+  # demo scale, docs/results.md)
+  train_view_pairs: null
   num_points: ${dataset.scale.num_points}
   batch_size: 8
   eval_batch_size: 8

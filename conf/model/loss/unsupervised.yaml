@@ -3,13 +3,14 @@
 # classification term over the 60 candidate rotations).
 _target_: multibody.training.UnsupervisedLoss
 seg_weight: 10.0
-# mixture: OGC's || sum_s M_s (T_s p - p') || (what the authors' release runs); per_slot: the
-# paper's eq. 8 read literally, sum_s || M_s (T_s p - p') || (docs/results.md compares them)
-dynamic_form: mixture
-# OGC's and the authors' weight. With the per-slot dynamic form 0.1 turned the masks uniform
-# within 25 steps (AP 0) and 0.01 was needed; with the mixture form 0.1 trains and its
-# optimum segments better (docs/results.md, "What we measured while tuning")
-smooth_weight: 0.1
+# per_slot: the paper's eq. 8 read literally, sum_s || M_s (T_s p - p') ||; mixture: OGC's
+# || sum_s M_s (T_s p - p') || (what the authors' release runs). The free-logit probe prefers
+# mixture with smooth_weight 0.1 on noisy flow, but the network trained with that pair
+# collapsed in the tiny CI run (AP 0.006 after 6 epochs): docs/results.md
+dynamic_form: per_slot
+# OGC and the authors use 0.1; with the per-slot form 0.1 turns the masks uniform within 25
+# steps (AP 0) while 0.01 trains (docs/results.md, "What we measured while tuning")
+smooth_weight: 0.01
 smooth:
   _target_: multibody.training.SmoothnessConfig
   knn: ${dataset.scale.smooth_knn}

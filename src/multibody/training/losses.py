@@ -39,7 +39,7 @@ def dynamic_loss(
     rot: torch.Tensor,
     trans: torch.Tensor,
     beta: torch.Tensor | None = None,
-    form: str = "mixture",
+    form: str = "per_slot",
 ) -> torch.Tensor:
     """l_seg, the dynamic loss: how well the part motions, mixed by the masks, explain the flow.
 
@@ -189,7 +189,7 @@ class UnsupervisedLoss(nn.Module):
         rot_weight: float = 1.0,
         trans_weight: float = 1.0,
         rot_ce_weight: float = 0.1,
-        dynamic_form: str = "mixture",
+        dynamic_form: str = "per_slot",
     ) -> None:
         super().__init__()
         if dynamic_form not in _DYNAMIC_FORMS:
