@@ -25,10 +25,12 @@ Speed (the dense plan of ``EPN.md`` section 9, made cheaper):
   general path (EPN's own non-symmetric 24-point kernel) rotates the kernel explicitly.
 - The linear maps are ``(B*P*A, K*C) @ (K*C, C_out)`` matmuls.
 - Fused, chunked kernels (:class:`_InterConv`, :class:`_IntraConv`) for both convs: the
-  12-24x blown-up gathers (neighbours, anchor neighbours) are built a few centers at a time,
-  multiplied while still in cache and never stored, and their backward passes gather with
-  the inverse permutations instead of scattering. Same matmuls (and FLOPs) as the plain
-  autograd composition, which stays as the reference (``fused=False``, tested equal).
+  12-24x blown-up gathers (neighbours, anchor neighbours) are built one chunk of centers at
+  a time, multiplied and dropped instead of stored; the backward passes undo the kernel
+  and anchor permutations with gathers by the inverse permutations instead of autograd's
+  accumulating ``index_put_`` (only the irregular neighbour gather is scatter-added). Same
+  matmuls (and FLOPs) as the plain autograd composition, which stays as the reference
+  (``fused=False``, tested equal).
 
 Deviations from the authors' code, on purpose: no FPS origin skip, nearest-first ball query
 with zero-weighted padding (``geometry.sampling.ball_query``), and no skip branch in the
@@ -335,6 +337,8 @@ class SeparableLayer(nn.Module):
         b, q, a, c = feats.shape
         p = nbhd.idx.shape[1]
         weight = self.inter_weight.to(feats)
+        # _InterConv gives no gradient to the kernel weights: coordinates that need one (never
+        # in training) take the plain path
         if self.fused and self.kernel_perm is not None and not nbhd.weights.requires_grad:
             rows = nbhd.idx + q * torch.arange(b, device=feats.device)[:, None, None]
             out = _InterConv.apply(feats.reshape(b * q, a * c), rows.flatten(0, 1),
