@@ -176,11 +176,11 @@ def _column_inverse(table: torch.Tensor) -> torch.Tensor:
     table: (A, S) long -> (A, S) long; raises if a column is not a permutation of range(A).
     """
     a, size = table.shape
+    if not bool((table.sort(dim=0).values == torch.arange(a)[:, None]).all()):
+        raise ValueError("_column_inverse: a column of the table is not a permutation")
     cols = torch.arange(size).expand(a, size)
     inv = torch.empty_like(table)
     inv[table, cols] = torch.arange(a)[:, None].expand(a, size)
-    if not bool((table[inv, cols] == torch.arange(a)[:, None]).all()):
-        raise ValueError("_column_inverse: a column of the table is not a permutation")
     return inv
 
 
