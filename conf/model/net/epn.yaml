@@ -44,8 +44,9 @@ motion_head:
   num_anchors: 60
   proj_dim: 32
   pool: mean
-  # rotation from the best candidate and its 72-degree shell (local) or all 60 (mean)
-  readout: local
+  # rotation from the softmax mean of all 60 candidates (mean) or from the best candidate and
+  # its 72-degree shell (local; with GT masks its mean error was higher: docs/results.md)
+  readout: mean
   init_temperature: 0.1
   hidden_dim: 64
   eps: 1.0e-6

@@ -11,15 +11,17 @@ V2[idx(R_g R_b)] = V1[b] for all b. The score of candidate g is therefore the co
 read from the paper's correlation C = V1 V2^T (A x A) along the Cayley table; by
 Cauchy-Schwarz it peaks at the true g. Rotating frame 1 by H maps score(g) to the candidate
 R_g H^T, rotating frame 2 by H to H R_g, so argmax and softmax follow the input rotations
-exactly. ``rot_logits = score / T`` (T learned). The rotation (``readout``):
-``local`` (default) takes the best candidate g* and the softmax-weighted mean of the 13
-candidates around it (g* R_n for n the identity and the 12 rotations by 72 degrees, the
-group's nearest shell), projected onto SO(3) (SVD, det +1); ``mean`` averages all 60. The
-72-degree rotations are a conjugacy class of the group, so the shell around g* moves with g*
-under both input rotations and the local readout stays exactly equivariant; unlike the global
-mean it does not blend rotations 120-180 degrees apart, which a spread-out softmax does
-(measured with GT masks: docs/results.md). This replaces the authors'
-60 x 60 pairwise MLP (1.2 GMAC per frame pair), which the compute budget cannot afford.
+exactly. ``rot_logits = score / T`` (T learned). The rotation (``readout``): ``mean``
+(default) averages all 60 candidates by their softmax weights; ``local`` takes the best
+candidate g* and the softmax-weighted mean of the 13 candidates around it (g* R_n for n the
+identity and the 12 rotations by 72 degrees, the group's nearest shell); either is projected
+onto SO(3) (SVD, det +1). The 72-degree rotations are a conjugacy class of the group, so the
+shell around g* moves with g* under both input rotations and the local readout stays exactly
+equivariant; unlike the global mean it never blends rotations 120-180 degrees apart. Measured
+with GT masks (scripts/probe_motion_head.py, docs/results.md) its mean error was nevertheless
+higher: while the top candidate is wrong for about half the parts, it commits to it. The
+group correlation replaces the authors' 60 x 60 pairwise MLP (1.2 GMAC per frame pair), which
+the compute budget cannot afford.
 
 With a single anchor (non-equivariant backbone), a small MLP regresses a quaternion from the
 pooled features of both frames instead, and ``rot_logits`` is zero.
@@ -90,7 +92,7 @@ class EquivariantMotionHead(nn.Module):
         num_anchors: int = 60,
         proj_dim: int = 32,
         pool: str = "max",
-        readout: str = "local",
+        readout: str = "mean",
         init_temperature: float = 0.1,
         hidden_dim: int = 64,
         eps: float = 1e-6,
