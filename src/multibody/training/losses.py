@@ -57,12 +57,10 @@ def dynamic_loss(
     weight = masks.transpose(1, 2)  # (B, S, N)
     if beta is not None:
         weight = weight * beta.transpose(1, 2)
-    if form == "per_slot":
-        with torch.no_grad():
-            residual = part_residuals(points, target, rot, trans)
-        return (weight * residual).mean()
     with torch.no_grad():
         offsets = apply_rigid(points, rot, trans) - target.unsqueeze(1)  # (B, S, N, 3)
+    if form == "per_slot":
+        return (weight * offsets.norm(dim=-1)).mean()
     return (weight.unsqueeze(-1) * offsets).sum(dim=1).norm(dim=-1).mean()
 
 
