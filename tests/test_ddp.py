@@ -116,6 +116,10 @@ def ddp_main(out: Path, data: Path) -> None:
     report["oracle_odd"] = oracle_segmentation(datamodule.test_dataloader())
     if trainer.is_global_zero:
         (out / "ddp.json").write_text(json.dumps(report, indent=2))
+    # tear gloo down before exit: left to interpreter shutdown, its threads were once destroyed
+    # while joinable ("terminate called without an active exception", exit code -6)
+    dist.barrier()
+    dist.destroy_process_group()
 
 
 @pytest.fixture(scope="module")

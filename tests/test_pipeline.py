@@ -57,24 +57,28 @@ def read_epoch_losses(run_dir: Path) -> list[float]:
 
 @pytest.mark.slow
 def test_tiny_unsupervised_run_lowers_the_loss_and_raises_ap(tmp_path):
-    """The default model on 24 generated articulated scenes, 6 epochs on 2 CPU cores.
+    """The default model on 24 generated articulated scenes, 8 epochs on 2 CPU cores.
 
-    Measured in session 1 with the split's default pairs (test split = unseen categories):
-    AP 0.000 -> 0.245, PQ 0.000 -> 0.112, mIoU 0.225 -> 0.335, RI 0.498 -> 0.615. With
-    ``dynamic_form=mixture smooth_weight=0.1`` this run reached AP 0.006 (docs/results.md).
+    Measured with the session-3 defaults (mixture dynamic loss on both frames, smoothness
+    from sample 200 here): AP 0.000 -> 0.258, PQ 0.000 -> 0.224, mIoU 0.249 -> 0.409,
+    RI 0.512 -> 0.634 on the test split (unseen categories). With the smoothness term from
+    step 0 the mixture form collapsed here (AP 0.006, docs/results.md).
     """
     data = tmp_path / "articulated"
     common = [
         f"dataset.datamodule.root={data}",
         "dataset.datamodule.generate.scenes=24",
-        # 3 pairs a scene as before the two-direction default (CI time); (0, 1) has its
-        # reverse, so both the two-frame and the one-frame dynamic loss are exercised
-        "dataset.datamodule.train_view_pairs=[[0,1],[1,0],[2,3]]",
+        # the default pairs in both directions (each pair's frame 2 gets the reverse flow);
+        # batch 4 for more steps per epoch: the mixture loss starts slowly from uniform masks
+        "dataset.datamodule.batch_size=4",
+        # the smoothness start scaled to this data: after ~2 epochs, as 1000 samples are on
+        # the demo's 504 pairs an epoch
+        "model.loss.smooth_start_samples=200",
         "model.module.optimizer.lr=1e-3",
         *FAST,
     ]
     untrained = run_train(compose_config([*common, "train=false"], tmp_path / "before"))
-    cfg = compose_config([*common, "trainer.max_epochs=6"], tmp_path / "after")
+    cfg = compose_config([*common, "trainer.max_epochs=8"], tmp_path / "after")
     trained = run_train(cfg)
     out = Path(cfg.paths.output_dir)
     assert (out / "checkpoints" / "last.ckpt").is_file()
@@ -82,7 +86,7 @@ def test_tiny_unsupervised_run_lowers_the_loss_and_raises_ap(tmp_path):
         "AP", "PQ", "F1", "Pre", "Rec", "mIoU", "RI", "EPE3D", "train_seconds"
     }
     losses = read_epoch_losses(out)
-    assert len(losses) == 6 and losses[-1] < losses[0]
+    assert len(losses) == 8 and losses[-1] < losses[0]
     before_after = {k: (untrained[k], trained[k]) for k in ("AP", "PQ", "mIoU", "RI")}
     assert trained["AP"] > untrained["AP"] + 0.1, before_after
     assert trained["PQ"] > untrained["PQ"] + 0.05, before_after

@@ -94,10 +94,10 @@ def train_config(data: Path, tmp_path: Path, *extra: str):
 
 def test_resuming_on_another_training_split_is_refused(tiny_run, tmp_path):
     data, ckpt = tiny_run.parent / "articulated", tiny_run / "checkpoints" / "last.ckpt"
-    # two training pairs per scene instead of three: a flow memory of 10 pairs, not 15
+    # two training pairs per scene instead of the default six: a flow memory of 10 pairs, not 30
     cfg = train_config(data, tmp_path, f"ckpt_path={ckpt}",
                        "dataset.datamodule.train_view_pairs=[[0,1],[1,0]]")
-    with pytest.raises(ValueError, match="flow memory of 15 pairs x 512 points") as err:
+    with pytest.raises(ValueError, match="flow memory of 30 pairs x 512 points") as err:
         run_train(cfg)
     assert f"checkpoint {ckpt}" in str(err.value) and "10 x 512" in str(err.value)
 

@@ -210,3 +210,27 @@ def test_frame_two_term_enters_l_seg():
     )
     wrong = {**exact, "kabsch": (rot.flip(1), trans.flip(1))}
     assert loss(batch, out, flow, (rot, trans), None, frame2=wrong)["seg"] > alone + 0.1
+
+
+def test_smoothness_term_starts_after_the_configured_samples():
+    """No smoothness before ``smooth_start_samples``, the full weight from then on; the total
+    loss follows (a test that fails if the sample count is ignored)."""
+    loss = UnsupervisedLoss(smooth_weight=0.1, smooth_start_samples=1000,
+                            smooth=SmoothnessConfig(knn=2, knn_radius=2.0, ball=2,
+                                                    ball_radius=2.0))  # fmt: skip
+    assert loss.smoothness_weight(0) == loss.smoothness_weight(999) == 0.0
+    assert loss.smoothness_weight(1000) == loss.smoothness_weight(None) == 0.1
+    assert UnsupervisedLoss(smooth_weight=0.1).smoothness_weight(0) == 0.1
+    pts, masks, rot, trans = two_part_scene()
+    masks = torch.rand(masks.shape, generator=torch.Generator().manual_seed(0)).softmax(-1)
+    target = pts + rigid_flow(pts, masks, rot, trans)
+    out = {"masks1": masks, "masks2": masks, "rot": rot, "trans": trans,
+           "rot_logits": torch.zeros(1, 2, 60)}  # fmt: skip
+    batch = {"pc1": pts, "pc2": target}
+    early = loss(batch, out, target - pts, (rot, trans), None, samples=992)
+    late = loss(batch, out, target - pts, (rot, trans), None, samples=1000)
+    assert float(early["smooth"]) > 0 and float(early["smooth_weight"]) == 0.0
+    gap = float(late["loss"] - early["loss"])
+    assert gap == pytest.approx(0.1 * float(early["smooth"]), rel=1e-4)
+    with pytest.raises(ValueError, match="smooth_start_samples"):
+        UnsupervisedLoss(smooth_start_samples=-1)

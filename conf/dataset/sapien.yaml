@@ -7,10 +7,9 @@ datamodule:
   subset: mbs-sapien
   flow_method: flowstep3d
   # training pairs (null: the split's default (0,1), (1,2), (2,3)). Both directions, as OGC's
-  # flow_preds hold them, give frame 2 of each pair its own flow and so the dynamic loss too:
-  # [[0, 1], [1, 0], [1, 2], [2, 1], [2, 3], [3, 2]] (twice the pairs per epoch; untested at
-  # demo scale, docs/results.md)
-  train_view_pairs: null
+  # flow_preds hold them: frame 2 of each pair gets the reverse pair's flow and so its own
+  # dynamic-loss term, as in OGC's trainer (twice the pairs per epoch)
+  train_view_pairs: [[0, 1], [1, 0], [1, 2], [2, 1], [2, 3], [3, 2]]
   num_points: ${dataset.scale.num_points}
   batch_size: 8
   eval_batch_size: 8

@@ -14,5 +14,5 @@ model:
       lr: 1.0e-3
 
 trainer:
-  max_epochs: 12
+  max_epochs: 16
   max_time: "00:00:13:00"

@@ -3,14 +3,16 @@
 # classification term over the 60 candidate rotations).
 _target_: multibody.training.UnsupervisedLoss
 seg_weight: 10.0
-# per_slot: the paper's eq. 8 read literally, sum_s || M_s (T_s p - p') ||; mixture: OGC's
-# || sum_s M_s (T_s p - p') || (what the authors' release runs). The free-logit probe prefers
-# mixture with smooth_weight 0.1 on noisy flow, but the network trained with that pair
-# collapsed in the tiny CI run (AP 0.006 after 6 epochs): docs/results.md
-dynamic_form: per_slot
-# OGC and the authors use 0.1; with the per-slot form 0.1 turns the masks uniform within 25
-# steps (AP 0) while 0.01 trains (docs/results.md, "What we measured while tuning")
-smooth_weight: 0.01
+# mixture: OGC's || sum_s M_s (T_s p - p') || (what the authors' release calls); per_slot: the
+# paper's eq. 8 read literally, sum_s || M_s (T_s p - p') ||. With OGC's smoothness weight and
+# start below, mixture trains best (demo: docs/results.md)
+dynamic_form: mixture
+# OGC's weight; the term is off for the first smooth_start_samples training samples (OGC's
+# start_steps, which its trainer counts in samples: 1000 on SAPIEN), so that it cannot pull
+# the near-uniform masks of the untrained network to the uniform saddle (from step 0, 0.1
+# turned the masks uniform within 25 steps: docs/results.md)
+smooth_weight: 0.1
+smooth_start_samples: 1000
 smooth:
   _target_: multibody.training.SmoothnessConfig
   knn: ${dataset.scale.smooth_knn}

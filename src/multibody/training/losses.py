@@ -175,8 +175,14 @@ def rotation_classification_loss(
 class UnsupervisedLoss(nn.Module):
     """The paper's unsupervised objective (Section 3.4).
 
-    total = seg_weight * l_seg(beta) + smooth_weight * smoothness(masks1, masks2)
+    total = seg_weight * l_seg(beta) + w_smooth * smoothness(masks1, masks2)
             + rot_weight * l_rot + trans_weight * l_trans + rot_ce_weight * l_ce
+
+    w_smooth is 0 until ``smooth_start_samples`` training samples have been seen (``samples``,
+    from the module), then ``smooth_weight``: OGC's ``start_steps``, which its trainer counts
+    in samples. A strong smoothness term on the near-uniform masks of an untrained network
+    pulls them to the uniform saddle, where neither dynamic-loss form has a gradient, before
+    the dynamic term can separate the parts (docs/results.md).
     """
 
     def __init__(
@@ -188,8 +194,13 @@ class UnsupervisedLoss(nn.Module):
         trans_weight: float = 1.0,
         rot_ce_weight: float = 0.1,
         dynamic_form: str = "per_slot",
+        smooth_start_samples: int = 0,
     ) -> None:
         super().__init__()
+        if smooth_start_samples < 0:
+            raise ValueError(
+                f"loss.smooth_start_samples must be >= 0, got {smooth_start_samples}"
+            )
         if dynamic_form not in _DYNAMIC_FORMS:
             raise ValueError(
                 f"loss.dynamic_form must be one of {_DYNAMIC_FORMS}, got {dynamic_form!r}"
@@ -197,6 +208,7 @@ class UnsupervisedLoss(nn.Module):
         self.dynamic_form = dynamic_form
         self.seg_weight = seg_weight
         self.smooth_weight = smooth_weight
+        self.smooth_start_samples = smooth_start_samples
         self.smooth = smooth or SmoothnessConfig()
         self.rot_weight = rot_weight
         self.trans_weight = trans_weight
@@ -210,8 +222,10 @@ class UnsupervisedLoss(nn.Module):
         kabsch: tuple[torch.Tensor, torch.Tensor],
         beta: torch.Tensor | None,
         frame2: dict[str, Any] | None = None,
+        samples: int | None = None,
     ) -> dict[str, torch.Tensor]:
-        """Loss terms for one batch; ``flow`` (B, N, 3) is the current flow-memory estimate.
+        """Loss terms for one batch; ``flow`` (B, N, 3) is the current flow-memory estimate,
+        ``samples`` the training samples seen before this batch (None: past any start).
 
         ``frame2`` (optional): frame 2's term, as OGC applies the dynamic loss to both frames of
         a pair: ``rows`` (R,) of the batch, the flow (R, N, 3) of the reverse pairs, their
@@ -230,9 +244,10 @@ class UnsupervisedLoss(nn.Module):
         smooth = 0.5 * (self.smooth(pc1, out["masks1"]) + self.smooth(pc2, out["masks2"]))
         rot, trans = motion_loss(out["rot"], out["trans"], rot_k, pc1, target, out["masks1"])
         ce = rotation_classification_loss(out["rot_logits"], rot_k, out["masks1"])
+        smooth_weight = self.smoothness_weight(samples)
         total = (
             self.seg_weight * seg
-            + self.smooth_weight * smooth
+            + smooth_weight * smooth
             + self.rot_weight * rot
             + self.trans_weight * trans
             + self.rot_ce_weight * ce
@@ -244,7 +259,14 @@ class UnsupervisedLoss(nn.Module):
             "rot": rot,
             "trans": trans,
             "rot_ce": ce,
+            "smooth_weight": torch.tensor(smooth_weight),
         }
+
+    def smoothness_weight(self, samples: int | None) -> float:
+        """The smoothness weight once ``samples`` training samples were seen (None: final)."""
+        if samples is not None and samples < self.smooth_start_samples:
+            return 0.0
+        return self.smooth_weight
 
 
 def match_slots_to_labels(masks: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:

@@ -123,7 +123,8 @@ class MultibodyModule(L.LightningModule):
                 raise RuntimeError("unsupervised training needs the flow memory (setup('fit'))")
             flow = self.flow_memory.read(batch["pair_index"], batch["aug_rot"])
             frame1 = self._frame_signal(batch["pc1"], flow, out["masks1"], out["rot"], out["trans"])
-            terms = self.loss(batch, out, *frame1, frame2=self._reverse_frame(batch, out))
+            terms = self.loss(batch, out, *frame1, frame2=self._reverse_frame(batch, out),
+                              samples=self._samples_seen(batch))  # fmt: skip
             extras = {"flow": flow, "kabsch": frame1[1], "masks1": out["masks1"].detach()}
         else:
             terms = self.loss(batch, out)
@@ -137,6 +138,12 @@ class MultibodyModule(L.LightningModule):
         )
         self.log("train/loss_step", terms["loss"].detach(), prog_bar=True, batch_size=batch_size)
         return {"loss": terms["loss"], **extras}
+
+    def _samples_seen(self, batch: dict) -> int:
+        """Training samples seen by all processes before this step, for the loss schedules
+        (steps x the configured batch size, so a short last batch does not lower it)."""
+        per_step = getattr(self.trainer.datamodule, "batch_size", batch["pc1"].shape[0])
+        return self.global_step * per_step * self.trainer.world_size
 
     def _frame_signal(
         self,
