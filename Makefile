@@ -31,7 +31,7 @@ bench:
 baselines: install
 	bash scripts/baselines.sh
 
-# the paper's tables, ablations and pilot studies on generated data -> docs/reproduction.md
+# the paper's tables, ablations and pilot studies on generated data -> docs/results.md
 # (finished runs under logs/reproduce/<size> are kept: rerun to resume)
 reproduce-small: install
 	$(BIN)/python scripts/reproduce.py --size small

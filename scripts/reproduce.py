@@ -1,4 +1,4 @@
-"""Run the reproduction study and write docs/reproduction.md (see multibody.reproduce.cli).
+"""Run the reproduction study and write docs/results.md (see multibody.reproduce.cli).
 
     python scripts/reproduce.py --size small      # = make reproduce-small (<= 90 min, 2 cores)
     python scripts/reproduce.py --size full       # = make reproduce

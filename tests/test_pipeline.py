@@ -62,7 +62,7 @@ def test_tiny_unsupervised_run_lowers_the_loss_and_raises_ap(tmp_path):
     Measured with the session-3 defaults (mixture dynamic loss on both frames, smoothness
     from sample 200 here): AP 0.000 -> 0.258, PQ 0.000 -> 0.224, mIoU 0.249 -> 0.409,
     RI 0.512 -> 0.634 on the test split (unseen categories). With the smoothness term from
-    step 0 the mixture form collapsed here (AP 0.006, docs/results.md).
+    step 0 the mixture form collapsed here (AP 0.006, docs/findings.md).
     """
     data = tmp_path / "articulated"
     common = [
@@ -136,7 +136,7 @@ def test_multirun_sweep_over_alpha_and_tau_with_the_joblib_launcher(tmp_path):
 
 
 def test_same_seed_gives_identical_metrics_on_cpu(tmp_path):
-    """Two runs with the same seed: bitwise-identical test metrics (CPU; see docs/results.md)."""
+    """Two runs with the same seed: bitwise-identical test metrics (CPU; see docs/findings.md)."""
     from tests.helpers import TINY_OVERRIDES
 
     data = make_data(tmp_path)

@@ -55,7 +55,8 @@ def test_smoke_study_writes_every_table_plot_and_ordering(smoke):
     for kind in ("pr_articulated.png", "alpha_tau.png", "training_curves.png", "renders/"):
         assert kind in names, f"no {kind} figure embedded"
     # every ordering got a verdict from measured numbers
-    verdicts = re.findall(r"\*\*(holds|does not hold|not measured)\*\* \(measured", text)
+    verdicts = re.findall(r"\*\*(holds|does not hold|inconclusive|not measured)\*\* "
+                          r"\(measured", text)
     assert len(verdicts) >= 9 and "not measured" not in verdicts
     # every planned row finished: no empty AP cell in the Table 2 rows
     table2 = text.split("## Table 2 analogue")[1].split("##")[0]
@@ -142,6 +143,36 @@ def test_ordering_checks_follow_the_numbers():
     line = above("c", ("a", 0.2), ("b", 0.3)).line()
     assert line == "- c: **does not hold** (measured a 20.0 vs b 30.0)"
     assert Check("c", True, "x").line() == "- c: **holds** (x)"
+    assert Check("c", None, "x", inconclusive=True).line() == "- c: **inconclusive** (x)"
+
+
+def test_rotation_check_is_inconclusive_when_nothing_is_segmented_upright():
+    from types import SimpleNamespace
+
+    from omegaconf import OmegaConf
+
+    from multibody.reproduce.document import rotation_checks
+
+    cfg = OmegaConf.create({"pilot_a": {"dataset": "d", "nets": ["pointconv", "epn"],
+                                        "test_rotation": "so3"},
+                            "orderings": {"far_ratio": 0.5, "min_upright_ap": 0.1}})
+
+    class Res:
+        def __init__(self, ap):
+            self.ap = ap
+
+        def row(self, dataset, row):
+            return SimpleNamespace(mean={"AP": self.ap[row]})
+
+    def check(pc_all, pc_rot, epn_all, epn_rot):
+        res = Res({"pilot_a_pointconv_all": pc_all, "pilot_a_pointconv_so3": pc_rot,
+                   "pilot_a_epn_all": epn_all, "pilot_a_epn_so3": epn_rot})
+        return rotation_checks(cfg, res)[0]
+
+    assert check(0.40, 0.10, 0.40, 0.38).holds is True
+    assert check(0.40, 0.10, 0.40, 0.20).holds is False
+    vacuous = check(0.011, 0.006, 0.001, 0.001)
+    assert vacuous.holds is None and vacuous.inconclusive and "below" in vacuous.detail
 
 
 def test_motion_probe_masks_are_one_hot_and_refuse_labels_beyond_the_slots():

@@ -132,6 +132,8 @@ orderings:
   # the equivariant backbone "loses far less" AP under rotation: at most this fraction of the
   # non-equivariant backbone's loss
   far_ratio: 0.5
+  # ... decided only when both backbones reach at least this AP (fraction) upright
+  min_upright_ap: 0.10
 
 # Seconds per job for the printed estimate (measured on the 2-core development machine by the
 # size files; a job already done counts 0)

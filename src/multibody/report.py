@@ -1,6 +1,6 @@
 """Collect runs' ``metrics.json`` into the paper's result tables (markdown) and a CSV.
 
-``python -m multibody.report RUN_DIR [RUN_DIR ...] [--out docs/results.md] [--csv results.csv]``
+``python -m multibody.report RUN_DIR [RUN_DIR ...] [--out docs/baselines.md] [--csv results.csv]``
 
 Each RUN_DIR holds ``metrics.json`` (flat keys AP, PQ, F1, Pre, Rec, mIoU, RI, EPE3D, ...:
 fractions in [0, 1] except EPE3D and timings) and, when written by Hydra,

@@ -5,12 +5,12 @@ _target_: multibody.training.UnsupervisedLoss
 seg_weight: 10.0
 # mixture: OGC's || sum_s M_s (T_s p - p') || (what the authors' release calls); per_slot: the
 # paper's eq. 8 read literally, sum_s || M_s (T_s p - p') ||. With OGC's smoothness weight and
-# start below, mixture trains best (demo: docs/results.md)
+# start below, mixture trains best (demo: docs/findings.md)
 dynamic_form: mixture
 # OGC's weight; the term is off for the first smooth_start_samples training samples (OGC's
 # start_steps, which its trainer counts in samples: 1000 on SAPIEN), so that it cannot pull
 # the near-uniform masks of the untrained network to the uniform saddle (from step 0, 0.1
-# turned the masks uniform within 25 steps: docs/results.md)
+# turned the masks uniform within 25 steps: docs/findings.md)
 smooth_weight: 0.1
 smooth_start_samples: 1000
 smooth:

@@ -35,7 +35,7 @@ seg_head:
   norm_eps: 1.0e-5
   # append each point's position in an invariant cloud-level canonical frame to its features;
   # off: it lets the head memorise the part layout of the training categories (supervised
-  # demo, unseen test categories: AP 39.1 with it, 48.0 without; docs/results.md)
+  # demo, unseen test categories: AP 39.1 with it, 48.0 without; docs/findings.md)
   position_encoding: false
 motion_head:
   _target_: multibody.models.EquivariantMotionHead
@@ -44,7 +44,7 @@ motion_head:
   proj_dim: 32
   pool: mean
   # rotation from the softmax mean of all 60 candidates (mean) or from the best candidate and
-  # its 72-degree shell (local; with GT masks its mean error was higher: docs/results.md)
+  # its 72-degree shell (local; with GT masks its mean error was higher: docs/findings.md)
   readout: mean
   init_temperature: 0.1
   hidden_dim: 64

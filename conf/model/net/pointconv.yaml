@@ -35,7 +35,7 @@ seg_head:
   norm_eps: 1.0e-5
   # append each point's position in an invariant cloud-level canonical frame to its features;
   # off: it lets the head memorise the part layout of the training categories (supervised
-  # demo, unseen test categories: AP 39.1 with it, 48.0 without; docs/results.md)
+  # demo, unseen test categories: AP 39.1 with it, 48.0 without; docs/findings.md)
   position_encoding: false
 motion_head:
   _target_: multibody.models.EquivariantMotionHead

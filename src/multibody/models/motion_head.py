@@ -18,7 +18,7 @@ identity and the 12 rotations by 72 degrees, the group's nearest shell); either 
 onto SO(3) (SVD, det +1). The 72-degree rotations are a conjugacy class of the group, so the
 shell around g* moves with g* under both input rotations and the local readout stays exactly
 equivariant; unlike the global mean it never blends rotations 120-180 degrees apart. Measured
-with GT masks (scripts/probe_motion_head.py, docs/results.md) its mean error was nevertheless
+with GT masks (scripts/probe_motion_head.py, docs/findings.md) its mean error was nevertheless
 higher: while the top candidate is wrong for about half the parts, it commits to it. The
 group correlation replaces the authors' 60 x 60 pairwise MLP (1.2 GMAC per frame pair), which
 the compute budget cannot afford.

@@ -1,5 +1,5 @@
 """The reproduction study (issue 8): every table, ablation and pilot study of the paper on
-generated data, run by ``scripts/reproduce.py`` and written up in ``docs/reproduction.md``.
+generated data, run by ``scripts/reproduce.py`` and written up in ``docs/results.md``.
 
 - :mod:`~multibody.reproduce.study`: the plan (jobs with their Hydra overrides) from
   ``conf/reproduce/``;

@@ -45,7 +45,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--seeds", type=int, default=None,
                         help="runs per Table 2 learned row (default: the size's, 3)")
     parser.add_argument("--out", default=None, help="run folders (default logs/reproduce/<size>)")
-    parser.add_argument("--doc", default="docs/reproduction.md", help="document to write")
+    parser.add_argument("--doc", default="docs/results.md", help="document to write")
     parser.add_argument("--only", default=",".join(GROUPS),
                         help=f"comma-separated groups to run and write (of {', '.join(GROUPS)})")
     parser.add_argument("--data-dir", default=None,

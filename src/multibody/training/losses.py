@@ -50,7 +50,7 @@ def dynamic_loss(
     1/N sum_i || sum_s beta_is M_is (T_s p_i - p'_i) ||. ``form="per_slot"`` (the paper's eq. 8
     read literally): 1/(N S) sum_i sum_s || beta_is M_is (p'_i - T_s p_i) ||. The per-slot form
     is linear in the masks, so its optimum is a hard assignment to the best-fitting slot;
-    scripts/probe_dynamic_loss.py compares what the two prefer (docs/results.md).
+    scripts/probe_dynamic_loss.py compares what the two prefer (docs/findings.md).
     """
     if form not in _DYNAMIC_FORMS:
         raise ValueError(f"dynamic loss form must be one of {_DYNAMIC_FORMS}, got {form!r}")
@@ -182,7 +182,7 @@ class UnsupervisedLoss(nn.Module):
     from the module), then ``smooth_weight``: OGC's ``start_steps``, which its trainer counts
     in samples. A strong smoothness term on the near-uniform masks of an untrained network
     pulls them to the uniform saddle, where neither dynamic-loss form has a gradient, before
-    the dynamic term can separate the parts (docs/results.md).
+    the dynamic term can separate the parts (docs/findings.md).
     """
 
     def __init__(
