@@ -181,3 +181,28 @@ def test_motion_probe_masks_are_one_hot_and_refuse_labels_beyond_the_slots():
     assert masks[0, :, 1].tolist() == [0, 1, 1, 0]
     with pytest.raises(ValueError, match="1..2"):
         gt_masks(torch.tensor([[1, 3]]), 2)
+
+
+def test_a_run_of_another_plan_or_an_eval_of_an_older_checkpoint_is_not_done(tmp_path):
+    """Changing a budget must redo the run, not report the old one under the new command."""
+    from multibody.reproduce.study import Job
+
+    def finish(job: Job, finished: str) -> None:
+        job.run_dir.mkdir(parents=True, exist_ok=True)
+        (job.run_dir / "metrics.json").write_text("{}")
+        record = {"command": job.command(), "plan": job.command(), "finished": finished}
+        (job.run_dir / "job.json").write_text(json.dumps(record))
+
+    train = Job("train", "d", "ours_unsup", 10, ("trainer.max_epochs=4",), tmp_path / "t")
+    finish(train, "2026-01-01T00:00:00+00:00")
+    assert train.is_done()
+    longer = Job("train", "d", "ours_unsup", 10, ("trainer.max_epochs=8",), tmp_path / "t")
+    assert not longer.is_done()
+    evaluation = Job("eval", "d", "ours_unsup_so3", 10, ("x=1",), tmp_path / "e",
+                     checkpoint_of=train.run_dir)  # fmt: skip
+    finish(evaluation, "2026-01-01T00:00:05+00:00")
+    assert evaluation.is_done()
+    finish(train, "2026-01-02T00:00:00+00:00")  # retrained after the evaluation
+    assert not evaluation.is_done()
+    (train.run_dir / "job.json").unlink()  # a training run without its record
+    assert not train.is_done() and not evaluation.is_done()

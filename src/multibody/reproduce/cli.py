@@ -2,9 +2,9 @@
 [--only GROUP,...] [--data-dir DIR] [--dry-run]``
 
 Plans the study of ``conf/reproduce/<size>.yaml``, prints the runs left and an estimate of
-their time, runs them (a run whose ``metrics.json`` exists is kept, so an interrupted study
-resumes) and writes the document. Exit status 1 if a run failed (the document still lists
-what finished, and names the failed runs).
+their time, runs them (a run finished with the same command is kept, so an interrupted
+study resumes; a run of another plan is redone) and writes the document. Exit status 1 if
+a run failed (the document still lists what finished, and names the failed runs).
 """
 
 from __future__ import annotations

@@ -22,8 +22,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from multibody.report import TABLE_KEYS, Row, Run, aggregate, format_cell, read_metrics
 from multibody.reproduce import plots
-from multibody.reproduce.runner import compose_run, read_job_record
-from multibody.reproduce.study import Job, sensitivity_row
+from multibody.reproduce.runner import compose_run
+from multibody.reproduce.study import Job, read_job_record, sensitivity_row
 
 Lookup = Callable[[str, str], Row | None]
 

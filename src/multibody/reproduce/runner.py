@@ -20,7 +20,6 @@ import traceback
 from collections.abc import Callable, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
 
 from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
@@ -113,12 +112,6 @@ def run_job(job: Job) -> str:
     return job.command()
 
 
-def read_job_record(run_dir: Path) -> dict[str, Any]:
-    """``job.json`` of a finished run (empty if absent, e.g. an interrupted write)."""
-    path = Path(run_dir) / "job.json"
-    return json.loads(path.read_text()) if path.is_file() else {}
-
-
 def run_jobs(jobs: Sequence[Job], printer: Callable[[str], None] = print) -> list[Job]:
     """Run every job not done yet, in order; returns the jobs that failed (their traceback is
     in ``<run_dir>/failed.txt``). A failed job does not stop the others."""
@@ -138,7 +131,7 @@ def run_jobs(jobs: Sequence[Job], printer: Callable[[str], None] = print) -> lis
             failed.append(job)
             continue
         seconds = time.perf_counter() - start
-        record = {"kind": job.kind, "command": command, "seconds": seconds,
+        record = {"kind": job.kind, "command": command, "plan": job.command(), "seconds": seconds,
                   "finished": datetime.now(timezone.utc).isoformat(timespec="seconds")}
         (job.run_dir / "job.json").write_text(json.dumps(record, indent=2))
         printer(f"  done in {seconds:.0f} s")

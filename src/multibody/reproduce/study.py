@@ -8,10 +8,12 @@ Table 1) is one job with one run directory, ``<out>/<dataset>/<row>/seed<seed>``
 
 from __future__ import annotations
 
+import json
 import shlex
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
@@ -66,8 +68,25 @@ class Job:
         return " ".join([ENTRY_POINTS[self.kind], *(shlex.quote(a) for a in args)])
 
     def is_done(self) -> bool:
-        """A row is done once its ``metrics.json`` exists (written last, atomically)."""
-        return (self.run_dir / "metrics.json").is_file()
+        """Finished as planned now: ``metrics.json`` exists (written last, atomically) and
+        ``job.json`` records this job's command, so a run of an older plan (other budgets,
+        data or seeds) is redone instead of reported under the new command; an evaluation
+        must also be newer than the training run whose checkpoint it tests."""
+        if not (self.run_dir / "metrics.json").is_file():
+            return False
+        record = read_job_record(self.run_dir)
+        if record.get("plan") != self.command():
+            return False
+        if self.checkpoint_of is None:
+            return True
+        trained = read_job_record(self.checkpoint_of).get("finished")
+        return trained is not None and trained <= record.get("finished", "")
+
+
+def read_job_record(run_dir: Path) -> dict[str, Any]:
+    """``job.json`` of a finished run (empty if absent, e.g. an interrupted write)."""
+    path = Path(run_dir) / "job.json"
+    return json.loads(path.read_text()) if path.is_file() else {}
 
 
 def load_study_config(size: str, conf_dir: Path = CONF_DIR) -> DictConfig:
