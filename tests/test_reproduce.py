@@ -206,3 +206,16 @@ def test_a_run_of_another_plan_or_an_eval_of_an_older_checkpoint_is_not_done(tmp
     assert not evaluation.is_done()
     (train.run_dir / "job.json").unlink()  # a training run without its record
     assert not train.is_done() and not evaluation.is_done()
+
+
+def test_document_says_when_the_smoothness_term_never_started(tmp_path):
+    from multibody.reproduce.document import Writer
+    from multibody.reproduce.study import Job
+
+    job = Job("train", "d", "ours_unsup", 10, (), tmp_path / "run")
+    log = job.run_dir / "csv" / "version_0"
+    log.mkdir(parents=True)
+    (log / "metrics.csv").write_text("epoch,train/smooth_weight_epoch\n0,0.0\n1,0.0\n")
+    assert "never started" in Writer.smoothness_note(job)[0]
+    (log / "metrics.csv").write_text("epoch,train/smooth_weight_epoch\n0,0.0\n1,0.1\n")
+    assert Writer.smoothness_note(job) == [] and Writer.smoothness_note(None) == []

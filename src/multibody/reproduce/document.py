@@ -472,12 +472,27 @@ class Writer:
             "training), as SAPIEN's; with the same network and data the supervised model "
             "reaches about 48 AP on the unseen test categories of the demo data against 98 on "
             "its training split (findings.md), which bounds every learned row here.",
+            *self.smoothness_note(job),
             f"- Seeds: {self.seeds} per main row and {self.cfg.other_seeds} per other row; an "
             "ordering within one seed's spread is not evidence either way.", "")
         not_holding = [c for c in checks if c.holds is False]
         if not_holding:
             self.add(f"{len(not_holding)} of {len(checks)} orderings do not hold at this "
                      "size; the list above gives the measured numbers of each.", "")
+
+    @staticmethod
+    def smoothness_note(job: Job | None) -> list[str]:
+        """A bullet when the full model's smoothness term never switched on (its start,
+        ``model.loss.smooth_start_samples``, lies beyond the run's training samples)."""
+        if job is None:
+            return []
+        weights = plots.read_columns(job.run_dir, ["train/smooth_weight_epoch"])
+        logged = [w for _, w in weights["train/smooth_weight_epoch"]]
+        if not logged or max(logged) > 0:
+            return []
+        return ["- Objective: the full model's smoothness term starts after a fixed number of "
+                "training samples (`model.loss.smooth_start_samples`, OGC's start) and never "
+                "started within this budget, so these runs trained on the dynamic loss alone."]
 
     def text(self) -> str:
         return "\n".join(self.lines).rstrip() + "\n"

@@ -69,9 +69,9 @@ def plot_heatmap(values: np.ndarray, alphas: Sequence[float], taus: Sequence[flo
     return _save(fig, path)
 
 
-def read_curves(run_dir: Path) -> dict[str, list[tuple[int, float]]]:
-    """(epoch, value) of each :data:`CURVES` column, from every ``csv/version_*/metrics.csv``."""
-    series: dict[str, list[tuple[int, float]]] = {column: [] for column, _, _ in CURVES}
+def read_columns(run_dir: Path, columns: Sequence[str]) -> dict[str, list[tuple[int, float]]]:
+    """(epoch, value) of each logged column, from every ``csv/version_*/metrics.csv``."""
+    series: dict[str, list[tuple[int, float]]] = {column: [] for column in columns}
     for path in sorted(Path(run_dir).glob("csv/version_*/metrics.csv")):
         with path.open(newline="") as f:
             for row in csv.DictReader(f):
@@ -79,6 +79,11 @@ def read_curves(run_dir: Path) -> dict[str, list[tuple[int, float]]]:
                     if row.get(column) and row.get("epoch"):
                         series[column].append((int(float(row["epoch"])), float(row[column])))
     return series
+
+
+def read_curves(run_dir: Path) -> dict[str, list[tuple[int, float]]]:
+    """(epoch, value) of each :data:`CURVES` column of a run."""
+    return read_columns(run_dir, [column for column, _, _ in CURVES])
 
 
 def plot_training_curves(runs: Mapping[str, Path], path: Path) -> Path:
