@@ -174,10 +174,15 @@ def check_orderings(cfg: DictConfig, res: Results) -> list[Check]:
     return checks
 
 
+def upright_ap(cfg: DictConfig, res: Results, net: str) -> float | None:
+    """AP of pilot (a)'s ``net`` on all frames, not rotated (fraction)."""
+    return value(res.row(cfg.pilot_a.dataset, f"pilot_a_{net}_all"), "AP")
+
+
 def rotation_drop(cfg: DictConfig, res: Results, net: str) -> float | None:
     """AP lost from all frames to randomly rotated all frames (pilot a), as a fraction."""
     g = cfg.pilot_a
-    upright = value(res.row(g.dataset, f"pilot_a_{net}_all"), "AP")
+    upright = upright_ap(cfg, res, net)
     rotated = value(res.row(g.dataset, f"pilot_a_{net}_{g.test_rotation}"), "AP")
     return None if upright is None or rotated is None else upright - rotated
 
@@ -186,12 +191,10 @@ def rotation_checks(cfg: DictConfig, res: Results) -> list[Check]:
     """Each equivariant backbone of pilot (a) against the non-equivariant ``pointconv``;
     inconclusive when either net's upright AP is below ``orderings.min_upright_ap`` (a model
     that segments nothing upright has nothing to lose under rotation)."""
-    g, ratio = cfg.pilot_a, float(cfg.orderings.far_ratio)
-    floor = float(cfg.orderings.min_upright_ap)
+    ratio, floor = float(cfg.orderings.far_ratio), float(cfg.orderings.min_upright_ap)
     base = rotation_drop(cfg, res, "pointconv")
-    base_ap = value(res.row(g.dataset, "pilot_a_pointconv_all"), "AP")
     checks = []
-    for net in (n for n in g.nets if n != "pointconv"):
+    for net in (n for n in cfg.pilot_a.nets if n != "pointconv"):
         drop = rotation_drop(cfg, res, net)
         claim = (f"`{net}` loses far less AP under random rotation than `pointconv` "
                  f"(pilot a; at most {ratio:g} x its loss)")
@@ -199,7 +202,7 @@ def rotation_checks(cfg: DictConfig, res: Results) -> list[Check]:
         if drop is None or base is None:
             checks.append(Check(claim, None, detail))
             continue
-        upright = min(base_ap, value(res.row(g.dataset, f"pilot_a_{net}_all"), "AP"))
+        upright = min(upright_ap(cfg, res, "pointconv"), upright_ap(cfg, res, net))
         if upright < floor:
             checks.append(Check(claim, None, f"{detail}; upright AP {pct(upright)} is below "
                                 f"{pct(floor)}", inconclusive=True))  # fmt: skip
