@@ -18,7 +18,13 @@ from multibody.reproduce.cli import estimate_seconds
 from multibody.reproduce.cli import main as reproduce
 from multibody.reproduce.document import Check, above
 from multibody.reproduce.motion_probe import gt_masks
-from multibody.reproduce.study import GROUPS, Planner, load_study_config, unique_jobs
+from multibody.reproduce.study import (
+    GROUPS,
+    Planner,
+    last_wins,
+    load_study_config,
+    unique_jobs,
+)
 
 #: every section the document must have when all groups run
 SECTIONS = (
@@ -124,15 +130,28 @@ def test_plan_shares_runs_orders_evals_after_training_and_seeds_main_rows(tmp_pa
             assert trained[job.checkpoint_of] < i, f"{job.row} runs before its training run"
     seeds = {j.seed for j in plan["table2"] if j.row == "ogc_style"}
     assert seeds == {10, 11, 12}
-    budget = list(cfg.overrides.train)
+    # each budget key once per command, the dataset's and then the group's entry winning
+    budget = {o.split("=")[0]: o for o in cfg.overrides.train}
     for job in (j for j in jobs if j.kind == "train"):
-        assert all(o in job.overrides for o in budget), job.row
+        expected = dict(budget)
+        for o in [*cfg.overrides.train_datasets.get(job.dataset, []),
+                  *(cfg.pilot_a.budget if job.row.startswith("pilot_a") else [])]:
+            expected[o.split("=")[0]] = o
+        keys = [o.split("=")[0] for o in job.overrides]
+        assert all(keys.count(k) == 1 for k in expected), job.command()
+        assert set(expected.values()) <= set(job.overrides), job.row
+    pilot = next(j for j in jobs if j.row == "pilot_a_epn")
+    assert "trainer.max_epochs=16" in pilot.overrides
     # the small size must fit the 90 minutes by its own per-run estimates
     assert estimate_seconds(cfg, jobs) <= 90 * 60
     with pytest.raises(ValueError, match="unknown study group.*table2"):
         Planner(cfg, tmp_path).plan(["table9"])
     with pytest.raises(FileNotFoundError, match="sizes: .*small"):
         load_study_config("huge")
+
+
+def test_last_wins_keeps_the_last_override_of_each_key_in_place():
+    assert last_wins(["a=1", "b=2", "a=3", "+c=4", "c=5"]) == ["b=2", "a=3", "+c=4", "c=5"]
 
 
 def test_ordering_checks_follow_the_numbers():

@@ -27,6 +27,8 @@ overrides:
   net: []
   # every train.py run (the size files put the training budget here)
   train: []
+  # per dataset, every train.py run on it, after (winning over) `train`
+  train_datasets: {}
   # per dataset, every run on it (the size files put data root, scenes and points here)
   datasets:
     articulated: []
@@ -73,6 +75,9 @@ pilot_a:
   train_overrides:
     - +dataset.datamodule.view_pairs=[[0,1]]
     - ++dataset.datamodule.train_view_pairs=[[0,1]]
+  # training-length overrides of this group's runs, after (winning over) overrides.train:
+  # one pair per object is a sixth of the other rows' pairs per epoch
+  budget: []
   # Augmentation.rotation of the rotated test (multibody.data.common.random_rotation)
   test_rotation: so3
 

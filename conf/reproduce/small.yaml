@@ -1,8 +1,11 @@
 # `make reproduce-small`: every table and study at CPU size, at most 90 minutes on 2 cores
-# (the estimate printed at the start sums the per-run seconds below). Smaller generated data
-# than the README's demo (40 articulated objects, 24 rooms, 20 street scans of 2048 points),
-# 3 seeds for the Table 2 learned rows, 1 for the others, and at most 4 epochs or 2 minutes of
-# training per run. The numbers show the method's behaviour at this budget, not the paper's.
+# (the estimate printed at the start sums the per-run seconds below). The articulated rows use
+# the README demo's data (120 objects, its 70/10/20 split by category) and 4 of its 16 epochs
+# (252 steps, at most 4 minutes): enough for the unsupervised objective to start training (its
+# smoothness term switches on at step 125), which the 20-object, 60-step budget of the first
+# version never reached. Rooms and traffic: 24 rooms, 20 street scans of 2048 points, 4 epochs
+# or 2 minutes. 3 seeds for the Table 2 learned rows, 1 for the others. The numbers show the
+# method's behaviour at this budget, not the paper's.
 size: small
 seeds: 3
 other_seeds: 1
@@ -12,13 +15,13 @@ overrides:
     - trainer.max_epochs=4
     # a wall-clock cap per run, so that the study's total stays bounded on a slower machine
     - trainer.max_time=00:00:02:00
-  datasets:
+  train_datasets:
+    # 4 epochs of the demo's 504 pairs take ~3.3 minutes here
     articulated:
-      - dataset.datamodule.root=${paths.data_dir}/repro_small/articulated
-      - dataset.datamodule.generate.scenes=40
-      # 20 train / 4 val / 16 test objects: a larger test split than the default 70/10/20,
-      # so that AP on unseen categories is averaged over 64 pairs
-      - +dataset.datamodule.generate.split_fractions=[0.5,0.1,0.4]
+      - trainer.max_time=00:00:04:00
+  datasets:
+    # the demo's data (data/articulated_small, shared with `make train`)
+    articulated: []
     rooms:
       - dataset.datamodule.root=${paths.data_dir}/repro_small/rooms
       - dataset.datamodule.generate.scenes=24
@@ -33,6 +36,11 @@ overrides:
       - +dataset.datamodule.generate.num_points=${dataset.scale.num_points}
       # twice the radius keeps ~77 neighbours per ball at a quarter of the density
       - dataset.scale.radius=2.0
+
+pilot_a:
+  # its training pairs are a sixth of the others' ((0, 1) only): 16 epochs = 168 steps
+  budget:
+    - trainer.max_epochs=16
 
 pilot_c:
   steps: 150
@@ -50,7 +58,7 @@ renders:
   dpi: 80
 
 estimate:
-  train: {articulated: 135, rooms: 140, rooms_single_view: 140, traffic: 100}
+  train: {articulated: 175, rooms: 140, rooms_single_view: 140, traffic: 100}
   eval: {articulated: 10, rooms: 15, rooms_single_view: 15, traffic: 15}
   motion_probe: 100
   complexity: 5

@@ -106,6 +106,13 @@ def raw(overrides: Sequence[str]) -> list[str]:
     return [str(v) for v in overrides]
 
 
+def last_wins(overrides: Sequence[str]) -> list[str]:
+    """``overrides`` without those a later one of the same key replaces (Hydra applies the
+    last anyway; the printed command then shows each key once)."""
+    keys = [o.split("=", 1)[0] for o in overrides]
+    return [o for i, o in enumerate(overrides) if keys[i] not in keys[i + 1:]]
+
+
 def seeds_of(cfg: DictConfig, count: int) -> list[int]:
     """The ``count`` training seeds of a row: ``seed``, ``seed + 1``, ..."""
     return [int(cfg.seed) + k for k in range(count)]
@@ -129,11 +136,15 @@ class Planner:
     def run_dir(self, dataset: str, row: str, seed: int) -> Path:
         return self.out / dataset / row / f"seed{seed}"
 
-    def train(self, dataset: str, row: str, seed: int, model_overrides: Sequence[str]) -> Job:
+    def train(self, dataset: str, row: str, seed: int, model_overrides: Sequence[str],
+              budget: Sequence[str] = ()) -> Job:
+        """Training budget: the size's ``overrides.train``, then (winning over it) the
+        dataset's ``overrides.train_datasets`` entry, then a group's own ``budget``."""
         ov = self.cfg.overrides
-        overrides = [*self.base(dataset), *model_overrides, *raw(ov.net), *raw(ov.train_common),
-                     *raw(ov.train),
-                     f"seed={seed}"]
+        overrides = last_wins([*self.base(dataset), *model_overrides, *raw(ov.net),
+                               *raw(ov.train_common), *raw(ov.train),
+                               *raw(ov.train_datasets.get(dataset, [])), *raw(budget),
+                               f"seed={seed}"])
         return Job("train", dataset, row, seed, tuple(overrides), self.run_dir(dataset, row, seed))
 
     def baseline(self, dataset: str, model: str) -> Job:
@@ -176,7 +187,7 @@ class Planner:
             model = [f"model={g.model}", f"model/net={net}", *raw(self.cfg.overrides.net)]
             for seed in seeds_of(self.cfg, self.cfg.other_seeds):
                 trained = self.train(g.dataset, f"pilot_a_{net}", seed,
-                                     [*model, *raw(g.train_overrides)])
+                                     [*model, *raw(g.train_overrides)], g.budget)
                 jobs.append(trained)
                 for variant, extra in (("all", []), (g.test_rotation, rotation)):
                     row = f"pilot_a_{net}_{variant}"
