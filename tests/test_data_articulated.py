@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from omegaconf import OmegaConf
 from scipy.spatial.distance import pdist
 
 from multibody.data import articulated as art
@@ -91,8 +92,8 @@ def test_flow_moves_points_onto_their_part_surface(root):
 def test_splits_have_disjoint_categories(root):
     assert len(art.CATEGORIES) >= 10
     named = [set(v) for v in art.SPLIT_CATEGORIES.values()]
-    assert set.union(*named) == set(art.CATEGORIES)
-    assert sum(map(len, named)) == len(art.CATEGORIES)  # pairwise disjoint
+    assert set.union(*named) <= set(art.CATEGORIES)
+    assert sum(map(len, named)) == len(set.union(*named))  # pairwise disjoint
     meta = json.loads((root / "mbs-sapien" / "meta.json").read_text())
     categories = json.loads((root / "mbs-sapien" / "categories.json").read_text())
     seen = {s: {categories[f"{i:06d}"] for i in ids} for s, ids in meta.items()}
@@ -100,6 +101,46 @@ def test_splits_have_disjoint_categories(root):
     assert len(seen["train"]) == len(art.SPLIT_CATEGORIES["train"])  # 10 scenes cover all 8
     assert art.split_counts(120, (0.7, 0.1, 0.2)) == {"train": 84, "val": 12, "test": 24}
     assert art.split_counts(1, (0.7, 0.1, 0.2)) == {"train": 1, "val": 0, "test": 0}
+
+
+def test_split_categories_replace_the_default_splits_and_keep_val_and_test_objects(
+    root, tmp_path
+):
+    conf = Path(__file__).parents[1] / "conf" / "dataset" / "articulated_wide.yaml"
+    wide = OmegaConf.to_container(OmegaConf.load(conf).datamodule.generate.split_categories)
+    splits = art.resolve_split_categories(wide)
+    assert set.union(*map(set, splits.values())) == set(art.CATEGORIES)
+    assert {s: splits[s] for s in ("val", "test")} == {
+        s: art.SPLIT_CATEGORIES[s] for s in ("val", "test")
+    }
+    art.generate(tmp_path, SCENES, SEED, split_categories=wide)
+    meta = json.loads((tmp_path / "mbs-sapien" / "meta.json").read_text())
+    categories = json.loads((tmp_path / "mbs-sapien" / "categories.json").read_text())
+    trained = {categories[f"{i:06d}"] for i in meta["train"]}
+    assert trained == set(splits["train"][: len(meta["train"])])
+    assert trained - set(art.SPLIT_CATEGORIES["train"])  # the added ones do get drawn
+    # the same val and test objects as the default splits': only training objects differ
+    for i in meta["val"] + meta["test"]:
+        with (
+            np.load(root / f"mbs-sapien/data/{i:06d}.npz") as a,
+            np.load(tmp_path / f"mbs-sapien/data/{i:06d}.npz") as b,
+        ):
+            np.testing.assert_array_equal(a["pc"], b["pc"])
+
+
+@pytest.mark.parametrize(
+    ("splits", "match"),
+    [
+        ({"train": ["laptop"], "val": ["scissors"]}, "exactly the splits"),
+        ({"train": ["laptop"], "val": ["scissors"], "test": []}, "test.*empty"),
+        ({"train": ["laptop", "kettle"], "val": ["scissors"], "test": ["bucket"]}, "unknown"),
+        ({"train": ["laptop"], "val": ["laptop"], "test": ["bucket"]}, "both the train"),
+    ],
+)
+def test_bad_split_categories_are_refused_before_anything_is_written(tmp_path, splits, match):
+    with pytest.raises(ValueError, match=match):
+        art.generate(tmp_path, SCENES, SEED, split_categories=splits)
+    assert not (tmp_path / "mbs-sapien").exists()
 
 
 @pytest.mark.parametrize("category", sorted(art.CATEGORIES))

@@ -1,9 +1,11 @@
 """Unit tests of the training strategy: losses, flow update rule, consensus, schedule."""
 
 import math
+from pathlib import Path
 
 import pytest
 import torch
+from omegaconf import OmegaConf
 
 from multibody.data.common import PairKey
 from multibody.geometry.rotations import axis_angle_to_matrix, rigid_flow
@@ -220,7 +222,7 @@ def test_smoothness_term_starts_after_the_configured_samples():
                                                     ball_radius=2.0))  # fmt: skip
     assert loss.smoothness_weight(0) == loss.smoothness_weight(999) == 0.0
     assert loss.smoothness_weight(1000) == loss.smoothness_weight(None) == 0.1
-    assert UnsupervisedLoss(smooth_weight=0.1).smoothness_weight(0) == 0.1
+    assert UnsupervisedLoss(smooth_start_samples=0).smoothness_weight(0) == 0.1
     pts, masks, rot, trans = two_part_scene()
     masks = torch.rand(masks.shape, generator=torch.Generator().manual_seed(0)).softmax(-1)
     target = pts + rigid_flow(pts, masks, rot, trans)
@@ -234,3 +236,13 @@ def test_smoothness_term_starts_after_the_configured_samples():
     assert gap == pytest.approx(0.1 * float(early["smooth"]), rel=1e-4)
     with pytest.raises(ValueError, match="smooth_start_samples"):
         UnsupervisedLoss(smooth_start_samples=-1)
+
+
+def test_loss_defaults_are_the_configs():
+    """Code building the loss by hand gets the configured objective, not another pairing."""
+    conf = Path(__file__).parents[1] / "conf" / "model" / "loss" / "unsupervised.yaml"
+    cfg = OmegaConf.load(conf)
+    loss = UnsupervisedLoss()
+    for key in ("seg_weight", "smooth_weight", "smooth_start_samples", "dynamic_form",
+                "rot_weight", "trans_weight", "rot_ce_weight"):
+        assert getattr(loss, key) == cfg[key], key

@@ -18,12 +18,15 @@ Splits use disjoint categories, as in SAPIEN:
 - train: cabinet_drawers, cabinet_doors, laptop, lamp, faucet, box_with_lid, oven, robot_arm
 - val: refrigerator, scissors
 - test: microwave, eyeglasses
+
+``split_categories`` replaces them; folding_knife, stapler, desk_fan and bucket are in no
+default split (``conf/dataset/articulated_wide.yaml`` adds them to the training split).
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
@@ -63,6 +66,7 @@ __all__ = [
     "noisy_flow",
     "normalise",
     "render",
+    "resolve_split_categories",
     "sample_cameras",
     "sample_joint_states",
     "split_counts",
@@ -435,6 +439,75 @@ def eyeglasses(rng: np.random.Generator) -> ArticulatedObject:
     return ArticulatedObject("eyeglasses", meshes, joints)
 
 
+# Thin hinged parts and parts spinning in place, which none of the default training
+# categories has and the unseen val/test ones do (scissors, eyeglasses temples, the
+# microwave's turntable). In no default split: opt in with ``split_categories``.
+
+
+def folding_knife(rng: np.random.Generator) -> ArticulatedObject:
+    length, height, t = _u(rng, 0.4, 0.6), _u(rng, 0.06, 0.1), _u(rng, 0.02, 0.04)
+    handle = box((length, height, t), (-length / 2, 0, 0))
+    blade_len = length * _u(rng, 0.8, 0.95)
+    blade = box((blade_len, height * 0.7, t * 0.3), (blade_len / 2, 0, 0))
+    # About +z a negative state swings the blade (open in the rest pose) back into the handle.
+    joint = Joint(0, "revolute", (0, 0, 1), (-_u(rng, 2.4, 2.9), 0.0))
+    return ArticulatedObject("folding_knife", [handle, blade], [joint])
+
+
+def stapler(rng: np.random.Generator) -> ArticulatedObject:
+    length, width, t = _u(rng, 0.4, 0.7), _u(rng, 0.06, 0.12), _u(rng, 0.02, 0.04)
+    base = box((length, t, width), (0, t / 2, 0))
+    arm = box((length * 0.95, t * 1.5, width * 0.8), (length * 0.025, t * 2.25, 0))
+    # Hinged at the back end; about +z a positive state lifts the front of the arm.
+    joint = Joint(0, "revolute", (0, 0, 1), (0.0, _u(rng, 0.6, 1.2)), (-length / 2, t * 1.5, 0))
+    return ArticulatedObject("stapler", [base, arm], [joint])
+
+
+def desk_fan(rng: np.random.Generator) -> ArticulatedObject:
+    r, hb, rod = _u(rng, 0.12, 0.2), _u(rng, 0.03, 0.06), _u(rng, 0.015, 0.03)
+    top = hb + _u(rng, 0.3, 0.5)
+    span = _u(rng, 0.15, 0.25)
+    base = trimesh.util.concatenate(
+        [cylinder(r, hb, (0, hb / 2, 0)), segment(np.array([0, hb, 0]), np.array([0, top, 0]), rod)]
+    )
+    motor = trimesh.util.concatenate(
+        [
+            cylinder(span * 0.3, span * 0.5, (0, top, 0), 2),
+            ring(span * 1.1, rod * 0.5, (0, top, span * 0.45), 2),
+        ]
+    )
+    hub = (0.0, top, span * 0.35)
+    blades = [cylinder(span * 0.15, span * 0.1, hub, 2)]
+    count = int(rng.integers(3, 6))
+    for k in range(count):
+        angle = 2 * np.pi * k / count
+        tip = np.array([span * np.cos(angle), top + span * np.sin(angle), hub[2]])
+        blades.append(segment(np.array(hub), tip, span * 0.12))
+    joints = [
+        # the head tilts about x at the top of the neck, the rotor spins about the head's axis
+        Joint(0, "revolute", (1, 0, 0), (-0.5, 0.5), (0, top, 0)),
+        Joint(1, "revolute", (0, 0, 1), (0.0, 2 * np.pi), hub),
+    ]
+    return ArticulatedObject("desk_fan", [base, motor, trimesh.util.concatenate(blades)], joints)
+
+
+def bucket(rng: np.random.Generator) -> ArticulatedObject:
+    w, h, t, wire = _u(rng, 0.3, 0.6), _u(rng, 0.3, 0.6), _u(rng, 0.01, 0.02), _u(rng, 0.008, 0.015)
+    body = open_box((w, h, w), (0, h / 2, 0), t, "+y")
+    lift = _u(rng, 0.2, 0.4)
+    left, right = np.array([-w / 2, h, 0]), np.array([w / 2, h, 0])
+    handle = trimesh.util.concatenate(
+        [
+            segment(left, left + [w * 0.1, lift, 0], wire),
+            segment(left + [w * 0.1, lift, 0], right + [-w * 0.1, lift, 0], wire),
+            segment(right + [-w * 0.1, lift, 0], right, wire),
+        ]
+    )
+    # A wire handle swinging about the axis through its two side pivots.
+    joint = Joint(0, "revolute", (1, 0, 0), (-1.4, 1.4), (0, h, 0))
+    return ArticulatedObject("bucket", [body, handle], [joint])
+
+
 CATEGORIES: dict[str, Callable[[np.random.Generator], ArticulatedObject]] = {
     f.__name__: f
     for f in (
@@ -450,6 +523,10 @@ CATEGORIES: dict[str, Callable[[np.random.Generator], ArticulatedObject]] = {
         scissors,
         microwave,
         eyeglasses,
+        folding_knife,
+        stapler,
+        desk_fan,
+        bucket,
     )
 }
 SPLIT_CATEGORIES: dict[str, tuple[str, ...]] = {
@@ -466,6 +543,32 @@ SPLIT_CATEGORIES: dict[str, tuple[str, ...]] = {
     "val": ("refrigerator", "scissors"),
     "test": ("microwave", "eyeglasses"),
 }
+
+
+def resolve_split_categories(
+    split_categories: Mapping[str, Sequence[str]] | None,
+) -> dict[str, tuple[str, ...]]:
+    """The categories of each split: :data:`SPLIT_CATEGORIES` for None, else the given ones,
+    checked (splits train/val/test, none empty, known categories, no category in two)."""
+    if split_categories is None:
+        return dict(SPLIT_CATEGORIES)
+    if set(split_categories) != set(SPLIT_CATEGORIES):
+        raise ValueError(f"split_categories needs exactly the splits {sorted(SPLIT_CATEGORIES)}, "
+                         f"got {sorted(split_categories)}")
+    splits = {split: tuple(str(c) for c in split_categories[split]) for split in SPLIT_CATEGORIES}
+    for split, names in splits.items():
+        unknown = sorted(set(names) - set(CATEGORIES))
+        if not names or unknown:
+            raise ValueError(f"split_categories[{split!r}] = {list(names)}: "
+                             f"{'empty' if not names else f'unknown {unknown}'}; "
+                             f"categories: {sorted(CATEGORIES)}")
+    seen: dict[str, str] = {}
+    for split, names in splits.items():
+        for name in names:
+            if seen.setdefault(name, split) != split:
+                raise ValueError(f"category {name!r} is in both the {seen[name]} and the "
+                                 f"{split} split: splits must be disjoint")
+    return splits
 
 
 def build_object(category: str, rng: np.random.Generator) -> ArticulatedObject:
@@ -744,20 +847,23 @@ def generate(
     camera: CameraRig | Mapping[str, Any] = DEFAULT_CAMERA,
     noise: FlowNoise | Mapping[str, Any] = DEFAULT_NOISE,
     flow_method: str = "flowstep3d",
+    split_categories: Mapping[str, Sequence[str]] | None = None,
 ) -> None:
     """Write ``scenes`` articulated objects under ``<out>/<subset>/`` (see module docstring).
 
     Scene ids run 0..scenes-1 (train, then val, then test); within a split the categories
     take turns. Scene ``i`` draws from ``default_rng([seed, i])``, so output is deterministic.
+    ``split_categories`` (split -> category names) replaces :data:`SPLIT_CATEGORIES`.
     """
     if scenes < 1:
         raise ValueError(f"scenes must be >= 1, got {scenes}")
+    splits = resolve_split_categories(split_categories)
     writer = RigidSceneWriter(
         Path(out) / subset, seed, frames, num_points, min_points_per_part, object_size,
         min_motion, camera, noise, flow_method,
     )
     for split, count in split_counts(scenes, split_fractions).items():
-        names = SPLIT_CATEGORIES[split]
+        names = splits[split]
         for j in range(count):
             rng = writer.scene_rng()
             obj = build_object(names[j % len(names)], rng)

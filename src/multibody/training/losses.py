@@ -182,7 +182,8 @@ class UnsupervisedLoss(nn.Module):
     from the module), then ``smooth_weight``: OGC's ``start_steps``, which its trainer counts
     in samples. A strong smoothness term on the near-uniform masks of an untrained network
     pulls them to the uniform saddle, where neither dynamic-loss form has a gradient, before
-    the dynamic term can separate the parts (docs/findings.md).
+    the dynamic term can separate the parts (docs/findings.md). The defaults are
+    ``conf/model/loss/unsupervised.yaml``'s (OGC's recipe).
     """
 
     def __init__(
@@ -193,8 +194,8 @@ class UnsupervisedLoss(nn.Module):
         rot_weight: float = 1.0,
         trans_weight: float = 1.0,
         rot_ce_weight: float = 0.1,
-        dynamic_form: str = "per_slot",
-        smooth_start_samples: int = 0,
+        dynamic_form: str = "mixture",
+        smooth_start_samples: int = 1000,
     ) -> None:
         super().__init__()
         if smooth_start_samples < 0:
