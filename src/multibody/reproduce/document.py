@@ -7,6 +7,7 @@ paper's orderings are checked on the measured numbers (:func:`check_orderings`).
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import platform
@@ -99,17 +100,44 @@ def machine() -> str:
             f"Python {platform.python_version()}, torch {torch.__version__}")
 
 
+def job_config(job: Job) -> DictConfig:
+    """The train.py config a job's overrides compose to."""
+    return compose_run("train", [o for o in job.overrides if not o.startswith("ckpt_path=")],
+                       job.run_dir)
+
+
+def split_categories(cfg: DictConfig) -> dict[str, list[str]] | None:
+    """Object categories per split of a generated articulated dataset (its
+    ``categories.json`` beside ``meta.json``); None for data without one."""
+    folder = Path(cfg.dataset.datamodule.root) / str(cfg.dataset.datamodule.get("subset", ""))
+    if not (folder / "categories.json").is_file():
+        return None
+    meta = json.loads((folder / "meta.json").read_text())
+    names = json.loads((folder / "categories.json").read_text())
+    return {split: sorted({names[f"{int(i):06d}"] for i in ids}) for split, ids in meta.items()}
+
+
 def data_summary(job: Job) -> str:
-    """Scenes / pairs per split and points per cloud of the dataset a job ran on."""
-    cfg = compose_run("train", [o for o in job.overrides if not o.startswith("ckpt_path=")],
-                      job.run_dir)
+    """Scenes / pairs per split, points per cloud and (generated articulated data) the
+    categories of each split of the dataset a job ran on."""
+    cfg = job_config(job)
     datamodule = instantiate(cfg.dataset.datamodule)
     parts = []
     for split in ("train", "val", "test"):
         dataset = datamodule.dataset(split)
         scenes = len({key.scene for key in dataset.pairs})
         parts.append(f"{split} {scenes} scenes / {len(dataset)} pairs")
-    return f"{', '.join(parts)}; {cfg.dataset.scale.num_points} points per cloud"
+    summary = f"{', '.join(parts)}; {cfg.dataset.scale.num_points} points per cloud"
+    categories = split_categories(cfg)
+    if categories:
+        summary += "; categories " + "; ".join(
+            f"{split} ({len(names)}): {', '.join(names)}" for split, names in categories.items())
+    return summary
+
+
+def training_budget(job: Job) -> str:
+    """The training-length overrides (``trainer.*``) a train job ran with."""
+    return " ".join(o for o in job.overrides if o.startswith("trainer.")) or "-"
 
 
 def run_config(job: Job) -> DictConfig | None:
@@ -262,6 +290,18 @@ class Writer:
     def image(self, path: Path, alt: str) -> None:
         self.add(f"![{alt}]({path.relative_to(self.doc.parent).as_posix()})", "")
 
+    def budgets(self) -> str:
+        """Each distinct training budget and where it applies (datasets; pilot a apart)."""
+        where: dict[str, list[str]] = {}
+        for (dataset, row), jobs in self.res.jobs.items():
+            for job in (j for j in jobs if j.kind == "train"):
+                label = "pilot (a)" if row.startswith("pilot_a_") else dataset
+                labels = where.setdefault(training_budget(job), [])
+                if label not in labels:
+                    labels.append(label)
+        return "; ".join(f"{', '.join(labels)}: `{budget}`" for budget, labels in where.items()
+                         ) or "-"
+
     def data_line(self, dataset: str) -> None:
         if dataset not in self.summaries:
             jobs = [j for (d, _), js in self.res.jobs.items() if d == dataset for j in js
@@ -296,7 +336,7 @@ class Writer:
             f"- Wall time of all runs: {self.res.total_seconds() / 60:.1f} min",
             f"- Seeds: {self.seeds} per Table 2 learned row, {self.cfg.other_seeds} per other "
             f"learned row, starting at {self.cfg.seed}; mean ± sample std over seeds",
-            f"- Budget of every training run: `{' '.join(self.cfg.overrides.train) or '-'}`",
+            f"- Training budget per run: {self.budgets()}",
             "- AP, PQ, F1, Pre, Rec, mIoU, RI in percent, EPE3D in scene units (the EPE3D of "
             "a classical baseline is that of the cold-start flow it clusters)", "")
         failed = self.res.failed()
@@ -458,6 +498,8 @@ class Writer:
         epochs = epochs_trained(job) if job else None
         baseline = self.res.row(self.cfg.table2.dataset, self.cfg.baselines[0])
         flow_epe = value(baseline, "EPE3D")
+        categories = split_categories(job_config(job)) if job else None
+        train_categories = len(categories["train"]) if categories else "-"
         self.add(
             "What differs from the paper's setting:", "",
             "- Data: generated objects, rooms and street scans in the published layouts, "
@@ -465,16 +507,18 @@ class Writer:
             f"{'-' if flow_epe is None else f'{flow_epe:.4f}'} on the articulated test split) "
             "instead of FlowStep3D's on SAPIEN / OGC-DR / KITTI-SF; object categories, part "
             "counts and point sampling differ.",
+            *self.classical_note(),
             f"- Scale: {self.summaries.get(self.cfg.table2.dataset, 'see the tables')} "
             "on the articulated data, against the paper's full SAPIEN split.",
             f"- Budget: the full model trained {epochs if epochs is not None else '-'} "
-            "epoch(s) per run here (`" + " ".join(self.cfg.overrides.train) + "`), the paper "
+            "epoch(s) per run here (`" + (training_budget(job) if job else "-") + "`), the paper "
             "40 epochs of batch 8; short runs favour whatever learns fastest, and the online "
             "flow update and the consensus act only in the later epochs.",
-            "- Categories: the articulated splits hold disjoint object categories (7 for "
-            "training), as SAPIEN's; with the same network and data the supervised model "
-            "reaches about 48 AP on the unseen test categories of the demo data against 98 on "
-            "its training split (findings.md), which bounds every learned row here.",
+            "- Categories: the articulated splits hold disjoint object categories "
+            f"({train_categories} for training), as SAPIEN's; with the same network, trained "
+            "16 epochs on the demo's data, the supervised model reaches about 48 AP on the "
+            "unseen test categories against 98 on its training split (findings.md), which "
+            "bounds every learned row here.",
             *self.smoothness_note(job),
             f"- Seeds: {self.seeds} per main row and {self.cfg.other_seeds} per other row; an "
             "ordering within one seed's spread is not evidence either way.", "")
@@ -482,6 +526,27 @@ class Writer:
         if not_holding:
             self.add(f"{len(not_holding)} of {len(checks)} orderings do not hold at this "
                      "size; the list above gives the measured numbers of each.", "")
+
+    def classical_note(self) -> list[str]:
+        """A bullet comparing the classical baselines' AP with the paper's on the Table 2
+        data: they cluster the cold-start flow, so they say how easy that flow is here."""
+        dataset = self.cfg.table2.dataset
+        pairs = []
+        for name in self.cfg.baselines:
+            ours = value(self.res.row(dataset, name), "AP")
+            paper = OmegaConf.select(self.cfg, f"paper.ap.{dataset}.{name}")
+            if ours is not None and paper is not None:
+                pairs.append((name, 100 * ours, float(paper)))
+        if not pairs:
+            return []
+        listed = ", ".join(f"{n} {o:.1f} (paper {p:.1f})" for n, o, p in pairs)
+        higher = sum(o > p for _, o, p in pairs)
+        verdict = ("our simulated flow is easier to cluster than FlowStep3D's on SAPIEN, and "
+                   "\"far above the classical baselines\" a higher bar than in the paper's "
+                   "Table 2" if 2 * higher > len(pairs) else
+                   "the bar is no higher than in the paper's Table 2")
+        return [f"- Classical baselines on {dataset}: {listed}. They cluster the cold-start "
+                f"flow; {higher} of {len(pairs)} score above the paper's, so {verdict}."]
 
     @staticmethod
     def smoothness_note(job: Job | None) -> list[str]:
