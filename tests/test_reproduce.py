@@ -14,9 +14,10 @@ import torch
 
 from multibody.data.common import Augmentation
 from multibody.data.sapien import SapienDataModule
+from multibody.report import Row
 from multibody.reproduce.cli import estimate_seconds
 from multibody.reproduce.cli import main as reproduce
-from multibody.reproduce.document import Check, above
+from multibody.reproduce.document import Check, above, within_spread
 from multibody.reproduce.motion_probe import gt_masks
 from multibody.reproduce.study import (
     GROUPS,
@@ -171,6 +172,16 @@ def test_ordering_checks_follow_the_numbers():
     assert Check("c", None, "x", inconclusive=True).line() == "- c: **inconclusive** (x)"
 
 
+def test_a_gap_within_the_full_models_seed_spread_is_said_so():
+    row = Row("articulated", "ours_unsup", 3, {"AP": 0.22}, {"AP": 0.10})
+    close = within_spread(above("c", ("ours_unsup", 0.22), ("x", 0.25)), row, 0.25)
+    assert close.holds is False and "within ours_unsup's seed spread (± 10.0 over 3" in close.line()
+    far = within_spread(above("c", ("ours_unsup", 0.22), ("x", 0.05)), row, 0.05)
+    assert far.holds is True and "spread" not in far.line()
+    single = Row("articulated", "ours_unsup", 1, {"AP": 0.22}, {"AP": float("nan")})
+    assert "spread" not in within_spread(above("c", ("a", 0.22), ("x", 0.25)), single, 0.25).line()
+
+
 def test_rotation_check_is_inconclusive_when_nothing_is_segmented_upright():
     from types import SimpleNamespace
 
@@ -244,3 +255,43 @@ def test_document_says_when_the_smoothness_term_never_started(tmp_path):
     assert "never started" in Writer.smoothness_note(job)[0]
     (log / "metrics.csv").write_text("epoch,train/smooth_weight_epoch\n0,0.0\n1,0.1\n")
     assert Writer.smoothness_note(job) == [] and Writer.smoothness_note(None) == []
+
+
+class _Rows:
+    """Results stand-in: fixed rows by (dataset, row name), no jobs."""
+
+    def __init__(self, rows: dict[tuple[str, str], Row]) -> None:
+        self.rows, self.groups = rows, {"pilot_c": [], "sensitivity": []}
+
+    def row(self, dataset: str, row: str) -> Row | None:
+        return self.rows.get((dataset, row))
+
+
+def test_document_says_when_heads_did_not_learn_and_the_grid_is_within_seed_noise(tmp_path):
+    from multibody.reproduce.document import Writer
+    from multibody.reproduce.study import sensitivity_row
+
+    cfg = load_study_config("small")
+
+    def row(name: str, n: int = 1, std: float = float("nan"), **mean: float) -> Row:
+        return Row("articulated", name, n, mean, {k: std for k in mean})
+
+    def document(rot_err: float, cell_gap: float) -> str:
+        rows = {("articulated", f"pilot_c_{n}"): row(f"pilot_c_{n}", RotErr_train=rot_err,
+                                                       RotErr_test=rot_err + 1, TransErr_test=1.0)
+                for n in cfg.pilot_c.nets}  # fmt: skip
+        rows["articulated", "ours_unsup"] = row("ours_unsup", 3, 0.10, AP=0.22)
+        for k, (a, t) in enumerate((a, t) for a in cfg.sensitivity.alpha
+                                   for t in cfg.sensitivity.tau):
+            name = sensitivity_row(a, t)
+            rows["articulated", name] = row(name, AP=0.15 + cell_gap * k)
+        writer = Writer(cfg, _Rows(rows), tmp_path / "doc.md", 3)
+        writer.pilot_c()
+        writer.sensitivity()
+        return "\n".join(writer.lines)
+
+    untrained = document(rot_err=70.0, cell_gap=0.002)
+    assert "no head has fitted its training categories" in untrained
+    assert "within the seed spread of `ours_unsup` in Table 2 (± 10.0)" in untrained
+    learned = document(rot_err=5.0, cell_gap=0.2)
+    assert "no head has fitted" not in learned and "cannot rank" not in learned

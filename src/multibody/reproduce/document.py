@@ -12,7 +12,7 @@ import math
 import os
 import platform
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -136,8 +136,9 @@ def data_summary(job: Job) -> str:
 
 
 def training_budget(job: Job) -> str:
-    """The training-length overrides (``trainer.*``) a train job ran with."""
-    return " ".join(o for o in job.overrides if o.startswith("trainer.")) or "-"
+    """The training-length overrides (``trainer.max_*``, ``trainer.limit_*``) of a train job."""
+    keys = ("trainer.max_", "trainer.limit_")
+    return " ".join(o for o in job.overrides if o.lstrip("+").startswith(keys)) or "-"
 
 
 def run_config(job: Job) -> DictConfig | None:
@@ -179,14 +180,29 @@ def above(claim: str, a: tuple[str, float | None], b: tuple[str, float | None],
     return Check(claim, x > y + margin, f"measured {name_a} {pct(x)} vs {name_b} {pct(y)}{extra}")
 
 
+def within_spread(check: Check, row: Row | None, other: float | None) -> Check:
+    """``check`` with a note when ``other`` lies within one seed std of ``row``'s mean AP:
+    a gap the row's own seeds already span."""
+    mean, std = value(row, "AP"), None if row is None else row.std.get("AP")
+    if mean is None or other is None or std is None or math.isnan(std):
+        return check
+    if abs(mean - other) > std:
+        return check
+    note = (f"; the gap is within {row.model}'s seed spread (± {pct(std)} over "
+            f"{row.n_runs} seeds)")
+    return replace(check, detail=check.detail + note)
+
+
 def check_orderings(cfg: DictConfig, res: Results) -> list[Check]:
     """The paper's orderings: full model above every ablation and above the OGC-style
     baseline; learned models far above the classical baselines on articulated data; the
     equivariant backbone loses far less AP under rotation than the non-equivariant one."""
     d1, d2 = cfg.table1.dataset, cfg.table2.dataset
-    full = ("ours_unsup", value(res.row(d1, "ours_unsup"), "AP"))
-    checks = [above(f"full model above ablation `{r.model}` (Table 1)", full,
-                    (r.model, value(res.row(d1, r.model), "AP")))
+    full_row = res.row(d1, "ours_unsup")
+    full = ("ours_unsup", value(full_row, "AP"))
+    checks = [within_spread(above(f"full model above ablation `{r.model}` (Table 1)", full,
+                                  (r.model, value(res.row(d1, r.model), "AP"))),
+                            full_row, value(res.row(d1, r.model), "AP"))
               for r in cfg.table1.rows if r.model != "ours_unsup"]
     checks.append(above("full model above the OGC-style baseline (Table 2)",
                         ("ours_unsup", value(res.row(d2, "ours_unsup"), "AP")),
@@ -448,6 +464,13 @@ class Writer:
             cells = ["-" if x is None else f"{x:.2f}"
                      for x in (seen, unseen, inc, value(row, "TransErr_test"))]
             self.add(f"| `{net}` | " + " | ".join(cells) + " |")
+        seen = [value(self.res.row(g.dataset, f"pilot_c_{n}"), "RotErr_train") for n in g.nets]
+        worst = max(max(v) for v in self.cfg.paper.pilot_c_rot_err.values())
+        if seen and all(x is not None and x > worst for x in seen):
+            self.add("", f"Every head's error on the seen categories ({min(seen):.1f} to "
+                     f"{max(seen):.1f} degrees) is above the paper's worst figure ({worst:g}): "
+                     "in this budget no head has fitted its training categories, so the "
+                     "increase compares heads that have not learned the motions.")
         self.add("", *commands(self.res.groups["pilot_c"]))
 
     def sensitivity(self) -> None:
@@ -468,6 +491,14 @@ class Writer:
         for alpha, row in zip(g.alpha, values, strict=True):
             cells = [pct(None if np.isnan(x) else float(x)) for x in row]
             self.add(f"| {alpha} | " + " | ".join(cells) + " |")
+        full = self.res.row(self.cfg.table2.dataset, g.model)
+        std = None if full is None else full.std.get("AP")
+        if std is not None and not math.isnan(std) and np.isfinite(values).any():
+            spread = float(np.nanmax(values) - np.nanmin(values))
+            if spread <= std:
+                self.add("", f"The grid spans {pct(spread)} AP points, within the seed spread "
+                         f"of `{g.model}` in Table 2 (± {pct(std)}): this budget cannot rank "
+                         "the cells.")
         self.add("")
         self.add(*commands(self.res.groups["sensitivity"]))
 
