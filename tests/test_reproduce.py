@@ -76,6 +76,8 @@ def test_smoke_study_writes_every_table_plot_and_ordering(smoke):
     assert re.search("categories " + "[^;]*; ".join(splits), text), "no split categories"
     assert re.search(r"disjoint object categories \(\d+ for training\)", text)
     assert "- Classical baselines on articulated: dbscan " in text
+    assert re.search(r"- Tables 3 / 4: `ours_unsup` trained 1 \(rooms\), 1 \(rooms_single_view\)"
+                     r", 1 \(traffic\) optimiser steps \(articulated: 1\)", text)
 
 
 @pytest.mark.slow

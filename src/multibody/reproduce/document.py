@@ -146,6 +146,13 @@ def run_config(job: Job) -> DictConfig | None:
     return OmegaConf.load(path) if path.is_file() else None
 
 
+def steps_trained(job: Job) -> int | None:
+    """Optimiser steps a finished train.py run took: the largest logged ``step`` (the
+    epoch-end rows carry the global step count), from its CSV."""
+    steps = [v for _, v in plots.read_columns(job.run_dir, ["step"])["step"]]
+    return int(max(steps)) if steps else None
+
+
 def epochs_trained(job: Job) -> int | None:
     """Epochs a finished train.py run went through (from its CSV log)."""
     epochs = [e for e, _ in plots.read_curves(job.run_dir)["train/loss_epoch"]]
@@ -550,6 +557,7 @@ class Writer:
             "16 epochs on the demo's data, the supervised model reaches about 48 AP on the "
             "unseen test categories against 98 on its training split (findings.md), which "
             "bounds every learned row here.",
+            *self.table34_note(job),
             *self.smoothness_note(job),
             f"- Seeds: {self.seeds} per main row and {self.cfg.other_seeds} per other row; an "
             "ordering within one seed's spread is not evidence either way.", "")
@@ -557,6 +565,27 @@ class Writer:
         if not_holding:
             self.add(f"{len(not_holding)} of {len(checks)} orderings do not hold at this "
                      "size; the list above gives the measured numbers of each.", "")
+
+    def table34_note(self, articulated: Job | None) -> list[str]:
+        """A bullet with the training steps of Tables 3 / 4's full model and how many of
+        those datasets a (training-free) classical baseline leads."""
+        model, datasets = "ours_unsup", list(self.cfg.table34.datasets)
+        steps, behind = [], 0
+        for dataset in datasets:
+            job = self.res.first(dataset, model)
+            n = steps_trained(job) if job else None
+            steps.append(f"{'-' if n is None else n} ({dataset})")
+            ours = value(self.res.row(dataset, model), "AP")
+            best = [x for b in self.cfg.baselines
+                    if (x := value(self.res.row(dataset, b), "AP")) is not None]
+            behind += ours is not None and bool(best) and max(best) > ours
+        if not datasets:
+            return []
+        reference = steps_trained(articulated) if articulated else None
+        return [f"- Tables 3 / 4: `{model}` trained {', '.join(steps)} optimiser steps "
+                f"(articulated: {'-' if reference is None else reference}); a classical "
+                f"baseline, which needs no training, leads it on {behind} of {len(datasets)} "
+                "of these datasets at this size."]
 
     def classical_note(self) -> list[str]:
         """A bullet comparing the classical baselines' AP with the paper's on the Table 2
