@@ -65,28 +65,41 @@ def test_files_have_the_published_names_keys_dtypes_and_shapes(root):
         assert flow.shape == (6, 512, 3) and flow.dtype == np.float32
 
 
-def test_flow_moves_points_onto_their_part_surface(root):
+def assert_flow_moves_points_onto_their_part_surface(
+    root: Path, split: str, every: int = 1, only: set[str] | None = None
+) -> int:
+    """Every ``every``-th pair of ``split`` (of the ``only`` categories): the flow moves each
+    point onto its part's mesh at frame l, and every joint really moves. Returns the count."""
     categories = json.loads((root / "mbs-sapien" / "categories.json").read_text())
+    ds = SapienDataset(root, split=split)
+    checked = 0
+    for index in range(0, len(ds), every):
+        key = ds.pairs[index]
+        if only is not None and categories[key.scene] not in only:
+            continue
+        checked += 1
+        obj, states, meshes, poses = rebuild(int(key.scene), categories[key.scene])
+        scene = ds.load_scene(key.scene)
+        np.testing.assert_allclose(scene["poses"], poses, atol=1e-9)  # replay is faithful
+        item = ds.load_pair(index)
+        moved = item["pc1"].astype(np.float64) + item["flow"]
+        # Back into each point's part frame at frame l: must lie on that part's mesh.
+        to_local = np.linalg.inv(poses[key.l]) @ scene["cam"][key.l]  # (P, 4, 4)
+        local = transform_points(to_local[item["segm1"] - 1], moved)
+        for part, mesh in enumerate(meshes):
+            on_part = item["segm1"] == part + 1
+            _, dist, _ = trimesh.proximity.closest_point(mesh, local[on_part])
+            assert dist.max() < 1e-4, (key, part, dist.max())
+        # real motion: the joints move between the frames, the flow is not zero
+        lo, hi = np.array([j.limits for j in obj.joints]).T
+        assert (np.abs(states[key.l] - states[key.k]) >= 0.15 * (hi - lo) - 1e-9).all()
+        assert np.linalg.norm(item["flow"], axis=1).mean() > 0.01
+    return checked
+
+
+def test_flow_moves_points_onto_their_part_surface(root):
     for split in ("train", "test"):
-        ds = SapienDataset(root, split=split)
-        for index in range(0, len(ds), 5):
-            key = ds.pairs[index]
-            obj, states, meshes, poses = rebuild(int(key.scene), categories[key.scene])
-            scene = ds.load_scene(key.scene)
-            np.testing.assert_allclose(scene["poses"], poses, atol=1e-9)  # replay is faithful
-            item = ds.load_pair(index)
-            moved = item["pc1"].astype(np.float64) + item["flow"]
-            # Back into each point's part frame at frame l: must lie on that part's mesh.
-            to_local = np.linalg.inv(poses[key.l]) @ scene["cam"][key.l]  # (P, 4, 4)
-            local = transform_points(to_local[item["segm1"] - 1], moved)
-            for part, mesh in enumerate(meshes):
-                on_part = item["segm1"] == part + 1
-                _, dist, _ = trimesh.proximity.closest_point(mesh, local[on_part])
-                assert dist.max() < 1e-4, (key, part, dist.max())
-            # real motion: the joints move between the frames, the flow is not zero
-            lo, hi = np.array([j.limits for j in obj.joints]).T
-            assert (np.abs(states[key.l] - states[key.k]) >= 0.15 * (hi - lo) - 1e-9).all()
-            assert np.linalg.norm(item["flow"], axis=1).mean() > 0.01
+        assert assert_flow_moves_points_onto_their_part_surface(root, split, every=5) > 0
 
 
 def test_splits_have_disjoint_categories(root):
@@ -103,9 +116,7 @@ def test_splits_have_disjoint_categories(root):
     assert art.split_counts(1, (0.7, 0.1, 0.2)) == {"train": 1, "val": 0, "test": 0}
 
 
-def test_split_categories_replace_the_default_splits_and_keep_val_and_test_objects(
-    root, tmp_path
-):
+def test_split_categories_replace_the_default_splits_and_keep_val_and_test_objects(tmp_path):
     conf = Path(__file__).parents[1] / "conf" / "dataset" / "articulated_wide.yaml"
     wide = OmegaConf.to_container(OmegaConf.load(conf).datamodule.generate.split_categories)
     splits = art.resolve_split_categories(wide)
@@ -113,17 +124,22 @@ def test_split_categories_replace_the_default_splits_and_keep_val_and_test_objec
     assert {s: splits[s] for s in ("val", "test")} == {
         s: art.SPLIT_CATEGORIES[s] for s in ("val", "test")
     }
-    art.generate(tmp_path, SCENES, SEED, split_categories=wide)
-    meta = json.loads((tmp_path / "mbs-sapien" / "meta.json").read_text())
-    categories = json.loads((tmp_path / "mbs-sapien" / "categories.json").read_text())
-    trained = {categories[f"{i:06d}"] for i in meta["train"]}
-    assert trained == set(splits["train"][: len(meta["train"])])
-    assert trained - set(art.SPLIT_CATEGORIES["train"])  # the added ones do get drawn
+    scenes = 20  # 14 training objects: every one of the 12 training categories
+    art.generate(tmp_path / "wide", scenes, SEED, split_categories=wide)
+    art.generate(tmp_path / "default", scenes, SEED)
+    meta = json.loads((tmp_path / "wide/mbs-sapien/meta.json").read_text())
+    categories = json.loads((tmp_path / "wide/mbs-sapien/categories.json").read_text())
+    assert {categories[f"{i:06d}"] for i in meta["train"]} == set(splits["train"])
+    added = set(splits["train"]) - set(art.SPLIT_CATEGORIES["train"])
+    assert added == {"folding_knife", "stapler", "desk_fan", "bucket"}
+    # the added categories' flow is exact on their surfaces, their joints move
+    assert assert_flow_moves_points_onto_their_part_surface(tmp_path / "wide", "train",
+                                                             only=added) >= 4 * 3
     # the same val and test objects as the default splits': only training objects differ
     for i in meta["val"] + meta["test"]:
         with (
-            np.load(root / f"mbs-sapien/data/{i:06d}.npz") as a,
-            np.load(tmp_path / f"mbs-sapien/data/{i:06d}.npz") as b,
+            np.load(tmp_path / f"default/mbs-sapien/data/{i:06d}.npz") as a,
+            np.load(tmp_path / f"wide/mbs-sapien/data/{i:06d}.npz") as b,
         ):
             np.testing.assert_array_equal(a["pc"], b["pc"])
 

@@ -38,7 +38,7 @@ overrides:
       - dataset.scale.radius=2.0
 
 pilot_a:
-  # its training pairs are a sixth of the others' ((0, 1) only): 16 epochs = 168 steps
+  # its training pairs are a sixth of the others' ((0, 1) only): 16 epochs = 176 steps
   budget:
     - trainer.max_epochs=16
 

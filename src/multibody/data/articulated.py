@@ -449,7 +449,8 @@ def folding_knife(rng: np.random.Generator) -> ArticulatedObject:
     handle = box((length, height, t), (-length / 2, 0, 0))
     blade_len = length * _u(rng, 0.8, 0.95)
     blade = box((blade_len, height * 0.7, t * 0.3), (blade_len / 2, 0, 0))
-    # About +z a negative state swings the blade (open in the rest pose) back into the handle.
+    # About +z a negative state swings the blade (open in the rest pose) back towards the
+    # handle, stopping short of it (at most 2.9 rad of the pi that would stow it).
     joint = Joint(0, "revolute", (0, 0, 1), (-_u(rng, 2.4, 2.9), 0.0))
     return ArticulatedObject("folding_knife", [handle, blade], [joint])
 

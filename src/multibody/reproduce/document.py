@@ -147,10 +147,12 @@ def run_config(job: Job) -> DictConfig | None:
 
 
 def steps_trained(job: Job) -> int | None:
-    """Optimiser steps a finished train.py run took: the largest logged ``step`` (the
-    epoch-end rows carry the global step count), from its CSV."""
-    steps = [v for _, v in plots.read_columns(job.run_dir, ["step"])["step"]]
-    return int(max(steps)) if steps else None
+    """Optimiser steps a finished train.py run took, from its CSV: Lightning logs the
+    epoch-end training row at the step count minus one."""
+    rows = plots.read_columns(job.run_dir, ["step", "train/loss_epoch"])
+    ends = {epoch for epoch, _ in rows["train/loss_epoch"]}
+    steps = [v for epoch, v in rows["step"] if epoch in ends]
+    return int(max(steps)) + 1 if steps else None
 
 
 def epochs_trained(job: Job) -> int | None:
@@ -500,7 +502,7 @@ class Writer:
             self.add(f"| {alpha} | " + " | ".join(cells) + " |")
         full = self.res.row(self.cfg.table2.dataset, g.model)
         std = None if full is None else full.std.get("AP")
-        if std is not None and not math.isnan(std) and np.isfinite(values).any():
+        if std is not None and not math.isnan(std) and np.isfinite(values).sum() >= 2:
             spread = float(np.nanmax(values) - np.nanmin(values))
             if spread <= std:
                 self.add("", f"The grid spans {pct(spread)} AP points, within the seed spread "
@@ -569,22 +571,25 @@ class Writer:
     def table34_note(self, articulated: Job | None) -> list[str]:
         """A bullet with the training steps of Tables 3 / 4's full model and how many of
         those datasets a (training-free) classical baseline leads."""
-        model, datasets = "ours_unsup", list(self.cfg.table34.datasets)
-        steps, behind = [], 0
-        for dataset in datasets:
+        model = "ours_unsup"
+        steps, behind, compared = [], 0, 0
+        for dataset in self.cfg.table34.datasets:
             job = self.res.first(dataset, model)
-            n = steps_trained(job) if job else None
-            steps.append(f"{'-' if n is None else n} ({dataset})")
             ours = value(self.res.row(dataset, model), "AP")
             best = [x for b in self.cfg.baselines
                     if (x := value(self.res.row(dataset, b), "AP")) is not None]
-            behind += ours is not None and bool(best) and max(best) > ours
-        if not datasets:
+            if job is None or ours is None or not best:
+                continue
+            n = steps_trained(job)
+            steps.append(f"{'-' if n is None else n} ({dataset})")
+            compared += 1
+            behind += max(best) > ours
+        if not compared:
             return []
         reference = steps_trained(articulated) if articulated else None
         return [f"- Tables 3 / 4: `{model}` trained {', '.join(steps)} optimiser steps "
                 f"(articulated: {'-' if reference is None else reference}); a classical "
-                f"baseline, which needs no training, leads it on {behind} of {len(datasets)} "
+                f"baseline, which needs no training, leads it on {behind} of {compared} "
                 "of these datasets at this size."]
 
     def classical_note(self) -> list[str]:
