@@ -117,10 +117,9 @@ def split_categories(cfg: DictConfig) -> dict[str, list[str]] | None:
     return {split: sorted({names[f"{int(i):06d}"] for i in ids}) for split, ids in meta.items()}
 
 
-def data_summary(job: Job) -> str:
-    """Scenes / pairs per split, points per cloud and (generated articulated data) the
-    categories of each split of the dataset a job ran on."""
-    cfg = job_config(job)
+def data_summary(cfg: DictConfig, categories: dict[str, list[str]] | None) -> str:
+    """Scenes / pairs per split, points per cloud and (generated articulated data, from
+    :func:`split_categories`) the categories of each split of a run config's dataset."""
     datamodule = instantiate(cfg.dataset.datamodule)
     parts = []
     for split in ("train", "val", "test"):
@@ -128,7 +127,6 @@ def data_summary(job: Job) -> str:
         scenes = len({key.scene for key in dataset.pairs})
         parts.append(f"{split} {scenes} scenes / {len(dataset)} pairs")
     summary = f"{', '.join(parts)}; {cfg.dataset.scale.num_points} points per cloud"
-    categories = split_categories(cfg)
     if categories:
         summary += "; categories " + "; ".join(
             f"{split} ({len(names)}): {', '.join(names)}" for split, names in categories.items())
@@ -209,10 +207,11 @@ def check_orderings(cfg: DictConfig, res: Results) -> list[Check]:
     d1, d2 = cfg.table1.dataset, cfg.table2.dataset
     full_row = res.row(d1, "ours_unsup")
     full = ("ours_unsup", value(full_row, "AP"))
-    checks = [within_spread(above(f"full model above ablation `{r.model}` (Table 1)", full,
-                                  (r.model, value(res.row(d1, r.model), "AP"))),
-                            full_row, value(res.row(d1, r.model), "AP"))
-              for r in cfg.table1.rows if r.model != "ours_unsup"]
+    ablations = {r.model: value(res.row(d1, r.model), "AP") for r in cfg.table1.rows
+                 if r.model != "ours_unsup"}
+    checks = [within_spread(above(f"full model above ablation `{m}` (Table 1)", full, (m, ap)),
+                            full_row, ap)
+              for m, ap in ablations.items()]
     checks.append(above("full model above the OGC-style baseline (Table 2)",
                         ("ours_unsup", value(res.row(d2, "ours_unsup"), "AP")),
                         ("ogc_style", value(res.row(d2, "ogc_style"), "AP"))))
@@ -308,6 +307,7 @@ class Writer:
         self.figures = self.doc.parent / self.doc.stem
         self.lines: list[str] = []
         self.summaries: dict[str, str] = {}
+        self.categories: dict[str, dict[str, list[str]] | None] = {}
 
     def add(self, *lines: str) -> None:
         self.lines.extend(lines)
@@ -333,7 +333,10 @@ class Writer:
                     if j.is_done()]
             # a run on the dataset's own pairs, not pilot (a)'s first-frame subset
             jobs.sort(key=lambda j: any("view_pairs" in o for o in j.overrides))
-            self.summaries[dataset] = data_summary(jobs[0]) if jobs else "not run"
+            cfg = job_config(jobs[0]) if jobs else None
+            self.categories[dataset] = None if cfg is None else split_categories(cfg)
+            self.summaries[dataset] = ("not run" if cfg is None
+                                       else data_summary(cfg, self.categories[dataset]))
         self.add(f"Data (`dataset={dataset}`): {self.summaries[dataset]}.", "")
 
     def pr_figure(self, dataset: str, models: Sequence[str]) -> None:
@@ -538,7 +541,7 @@ class Writer:
         epochs = epochs_trained(job) if job else None
         baseline = self.res.row(self.cfg.table2.dataset, self.cfg.baselines[0])
         flow_epe = value(baseline, "EPE3D")
-        categories = split_categories(job_config(job)) if job else None
+        categories = self.categories.get(self.cfg.table2.dataset)
         train_categories = len(categories["train"]) if categories else "-"
         self.add(
             "What differs from the paper's setting:", "",
