@@ -22,6 +22,7 @@ from omegaconf import OmegaConf
 from multibody.data.sapien import SapienDataModule
 from multibody.geometry.kabsch import weighted_kabsch
 from multibody.geometry.rotations import geodesic_angle, project_to_so3
+from multibody.reproduce.motion_probe import gt_masks
 
 root = sys.argv[1] if len(sys.argv) > 1 else "data/articulated_small"
 num_batches = int(sys.argv[2]) if len(sys.argv) > 2 else 4
@@ -51,8 +52,8 @@ with torch.no_grad():
         if i == num_batches:
             break
         pc1, flow = batch["pc1"], batch["flow"]
-        masks1 = torch.nn.functional.one_hot(batch["segm1"] - 1, num_slots).float()
-        masks2 = torch.nn.functional.one_hot(batch["segm2"] - 1, num_slots).float()
+        masks1 = gt_masks(batch["segm1"], num_slots)
+        masks2 = gt_masks(batch["segm2"], num_slots)
         present = masks1.sum(1) > 0
         kabsch, _ = weighted_kabsch(pc1, pc1 + flow, masks1.transpose(1, 2))
         whole = project_to_so3(torch.randn(pc1.shape[0], 3, 3))
@@ -66,5 +67,5 @@ with torch.no_grad():
         errors["identity"].append(geodesic_angle(kabsch, torch.eye(3).expand_as(kabsch))[
             present].rad2deg())  # fmt: skip
 for name, values in errors.items():
-    print(f"{name:12s} mean rotation error {torch.cat(values).mean():.1f} deg "
-          f"over {len(torch.cat(values))} parts")  # fmt: skip
+    degrees = torch.cat(values)
+    print(f"{name:12s} mean rotation error {degrees.mean():.1f} deg over {len(degrees)} parts")

@@ -77,6 +77,13 @@ def value(row: Row | None, key: str) -> float | None:
     return row.mean[key]
 
 
+def seed_std(row: Row | None, key: str) -> float | None:
+    """Std of ``key`` over a row's seeds, None when missing or undefined (a single seed)."""
+    if row is None or math.isnan(row.std.get(key, math.nan)):
+        return None
+    return row.std[key]
+
+
 def pct(x: float | None) -> str:
     return "-" if x is None else f"{100 * x:.1f}"
 
@@ -190,8 +197,8 @@ def above(claim: str, a: tuple[str, float | None], b: tuple[str, float | None],
 def within_spread(check: Check, row: Row | None, other: float | None) -> Check:
     """``check`` with a note when ``other`` lies within one seed std of ``row``'s mean AP:
     a gap the row's own seeds already span."""
-    mean, std = value(row, "AP"), None if row is None else row.std.get("AP")
-    if mean is None or other is None or std is None or math.isnan(std):
+    mean, std = value(row, "AP"), seed_std(row, "AP")
+    if mean is None or other is None or std is None:
         return check
     if abs(mean - other) > std:
         return check
@@ -503,9 +510,8 @@ class Writer:
         for alpha, row in zip(g.alpha, values, strict=True):
             cells = [pct(None if np.isnan(x) else float(x)) for x in row]
             self.add(f"| {alpha} | " + " | ".join(cells) + " |")
-        full = self.res.row(self.cfg.table2.dataset, g.model)
-        std = None if full is None else full.std.get("AP")
-        if std is not None and not math.isnan(std) and np.isfinite(values).sum() >= 2:
+        std = seed_std(self.res.row(self.cfg.table2.dataset, g.model), "AP")
+        if std is not None and np.isfinite(values).sum() >= 2:
             spread = float(np.nanmax(values) - np.nanmin(values))
             if spread <= std:
                 self.add("", f"The grid spans {pct(spread)} AP points, within the seed spread "
