@@ -223,7 +223,7 @@ def test_motion_probe_masks_are_one_hot_and_refuse_labels_beyond_the_slots():
 
 def test_a_run_of_another_plan_or_an_eval_of_an_older_checkpoint_is_not_done(tmp_path):
     """Changing a budget must redo the run, not report the old one under the new command."""
-    from multibody.reproduce.study import Job
+    from multibody.reproduce.study import Job, jobs_to_run
 
     def finish(job: Job, finished: str) -> None:
         job.run_dir.mkdir(parents=True, exist_ok=True)
@@ -240,8 +240,16 @@ def test_a_run_of_another_plan_or_an_eval_of_an_older_checkpoint_is_not_done(tmp
                      checkpoint_of=train.run_dir)  # fmt: skip
     finish(evaluation, "2026-01-01T00:00:05+00:00")
     assert evaluation.is_done()
+    # a new budget retrains the network: its evaluation is redone with it, though it is still
+    # newer than the old training run while the plan is made
+    longer_eval = Job("eval", "d", "ours_unsup_so3", 10, ("x=1",), tmp_path / "e",
+                      checkpoint_of=longer.run_dir)  # fmt: skip
+    assert longer_eval.is_done()
+    assert jobs_to_run([longer, longer_eval]) == [longer, longer_eval]
+    assert jobs_to_run([train, evaluation]) == []
     finish(train, "2026-01-02T00:00:00+00:00")  # retrained after the evaluation
     assert not evaluation.is_done()
+    assert jobs_to_run([train, evaluation]) == [evaluation]
     (train.run_dir / "job.json").unlink()  # a training run without its record
     assert not train.is_done() and not evaluation.is_done()
 

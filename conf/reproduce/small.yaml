@@ -16,9 +16,12 @@ overrides:
     # a wall-clock cap per run, so that the study's total stays bounded on a slower machine
     - trainer.max_time=00:00:02:00
   train_datasets:
-    # 4 epochs of the demo's 504 pairs take ~3.3 minutes here
+    # 4 epochs of the demo's 504 pairs take ~3.3 minutes here; at the demo's learning rate
+    # (conf/experiment/demo.yaml) instead of the model configs' 2e-4: ours_sup 39.1 against
+    # 34.7 AP, ours_unsup level (22.1 / 21.9, within its seed spread; docs/findings.md)
     articulated:
       - trainer.max_time=00:00:04:00
+      - model.module.optimizer.lr=1.0e-3
   datasets:
     # the demo's data (data/articulated_small, shared with `make train`)
     articulated: []

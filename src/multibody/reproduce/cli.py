@@ -19,18 +19,24 @@ from omegaconf import DictConfig
 
 from multibody.reproduce.document import write_document
 from multibody.reproduce.runner import run_jobs
-from multibody.reproduce.study import GROUPS, Job, Planner, load_study_config, unique_jobs
+from multibody.reproduce.study import (
+    GROUPS,
+    Job,
+    Planner,
+    jobs_to_run,
+    load_study_config,
+    unique_jobs,
+)
 
 
 def estimate_seconds(cfg: DictConfig, jobs: Sequence[Job]) -> float:
     """Expected wall seconds of the jobs not done yet, of generating each dataset none of
     whose runs is done, and of the document's figures."""
     total = float(cfg.estimate.report)
-    fresh = {job.dataset for job in jobs} - {job.dataset for job in jobs if job.is_done()}
+    todo = jobs_to_run(jobs)
+    fresh = {job.dataset for job in jobs} - {job.dataset for job in jobs if job not in todo}
     total += sum(float(cfg.estimate.data[d]) for d in fresh if d in cfg.estimate.data)
-    for job in jobs:
-        if job.is_done():
-            continue
+    for job in todo:
         per_kind = cfg.estimate[job.kind]
         total += float(per_kind[job.dataset] if isinstance(per_kind, DictConfig) else per_kind)
     return total
@@ -64,7 +70,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     plan = Planner(cfg, out, data_dir).plan(groups, args.seeds)
     jobs = unique_jobs(plan)
     seeds = int(cfg.seeds if args.seeds is None else args.seeds)
-    left = [job for job in jobs if not job.is_done()]
+    left = jobs_to_run(jobs)
     print(f"study {args.size}: {len(jobs)} runs in {', '.join(plan)}; {len(left)} left, "
           f"estimated {estimate_seconds(cfg, jobs) / 60:.0f} min on the reference 2-core CPU")
     if args.dry_run:

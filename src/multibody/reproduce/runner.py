@@ -27,7 +27,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from multibody.export import resolve_checkpoint
-from multibody.reproduce.study import Job
+from multibody.reproduce.study import Job, jobs_to_run
 from multibody.training.pipeline import run_eval, run_train, write_metrics
 
 log = logging.getLogger(__name__)
@@ -116,7 +116,7 @@ def run_jobs(jobs: Sequence[Job], printer: Callable[[str], None] = print) -> lis
     """Run every job not done yet, in order; returns the jobs that failed (their traceback is
     in ``<run_dir>/failed.txt``). A failed job does not stop the others."""
     failed = []
-    todo = [job for job in jobs if not job.is_done()]
+    todo = jobs_to_run(jobs)
     printer(f"{len(jobs) - len(todo)} of {len(jobs)} runs already done; running {len(todo)}")
     for i, job in enumerate(todo, 1):
         printer(f"[{i}/{len(todo)}] {job.kind} {job.dataset} {job.row} seed {job.seed}")

@@ -83,6 +83,21 @@ class Job:
         return trained is not None and trained <= record.get("finished", "")
 
 
+def jobs_to_run(jobs: Sequence[Job]) -> list[Job]:
+    """The jobs a study run has to (re)do, in order: those not done, and the evaluations of a
+    checkpoint that one of those will retrain. ``Job.is_done`` alone cannot see the second
+    kind before the training run is redone: until then the old evaluation is newer than the
+    old training run, and it would be kept while its checkpoint is replaced. Training jobs
+    come before their evaluations in a plan."""
+    todo: list[Job] = []
+    redone: set[Path] = set()
+    for job in jobs:
+        if not job.is_done() or job.checkpoint_of in redone:
+            todo.append(job)
+            redone.add(job.run_dir)
+    return todo
+
+
 def read_job_record(run_dir: Path) -> dict[str, Any]:
     """``job.json`` of a finished run (empty if absent, e.g. an interrupted write)."""
     path = Path(run_dir) / "job.json"
