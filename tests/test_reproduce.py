@@ -305,3 +305,24 @@ def test_document_says_when_heads_did_not_learn_and_the_grid_is_within_seed_nois
     assert "within the seed spread of `ours_unsup` in Table 2 (± 10.0)" in untrained
     learned = document(rot_err=5.0, cell_gap=0.2)
     assert "no head has fitted" not in learned and "cannot rank" not in learned
+
+
+def test_document_names_runs_tested_before_the_strategy_acted(tmp_path):
+    """A run whose best checkpoint predates the consensus is named, a later one is not."""
+    from multibody.reproduce.document import early_checkpoint_note, tested_epoch
+    from multibody.reproduce.study import Job
+
+    def trained(row: str, epoch: int) -> Job:
+        job = Job("train", "d", row, 10, (), tmp_path / row)
+        (job.run_dir / "checkpoints").mkdir(parents=True)
+        (job.run_dir / "checkpoints" / f"epoch_{epoch:03d}.ckpt").write_bytes(b"")
+        (job.run_dir / "checkpoints" / "last.ckpt").write_bytes(b"")
+        (job.run_dir / "metrics.json").write_text("{}")
+        (job.run_dir / "job.json").write_text(json.dumps({"plan": job.command()}))
+        return job
+
+    early, late = trained("abl_point_inv", 0), trained("ours_unsup", 3)
+    assert (tested_epoch(early), tested_epoch(late)) == (0, 3)
+    note = " ".join(early_checkpoint_note([early, late], 2, "the consensus started"))
+    assert "`abl_point_inv` seed 10 (epoch 0)" in note and "ours_unsup" not in note
+    assert early_checkpoint_note([late], 2, "the consensus started") == []

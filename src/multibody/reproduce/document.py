@@ -11,6 +11,7 @@ import json
 import math
 import os
 import platform
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from datetime import datetime, timezone
@@ -21,6 +22,7 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
+from multibody.export import resolve_checkpoint
 from multibody.report import TABLE_KEYS, Row, Run, aggregate, format_cell, read_metrics
 from multibody.reproduce import plots
 from multibody.reproduce.runner import compose_run
@@ -164,6 +166,30 @@ def epochs_trained(job: Job) -> int | None:
     """Epochs a finished train.py run went through (from its CSV log)."""
     epochs = [e for e, _ in plots.read_curves(job.run_dir)["train/loss_epoch"]]
     return max(epochs) + 1 if epochs else None
+
+
+def tested_epoch(job: Job) -> int | None:
+    """Epoch of the checkpoint a finished train.py run was tested on (its best by the
+    monitored metric, ``epoch_NNN.ckpt``); None if the run has no such file."""
+    try:
+        name = resolve_checkpoint(job.run_dir, "best").name
+    except FileNotFoundError:
+        return None
+    match = re.fullmatch(r"epoch_(\d+)\.ckpt", name)
+    return int(match.group(1)) if match else None
+
+
+def early_checkpoint_note(jobs: Sequence[Job], first_epoch: int, what: str) -> list[str]:
+    """A sentence naming the finished training runs among ``jobs`` that were tested on a
+    checkpoint from before ``first_epoch`` (when ``what`` starts to act), or nothing."""
+    early = [(job, epoch) for job in jobs if job.kind == "train" and job.is_done()
+             and (epoch := tested_epoch(job)) is not None and epoch < first_epoch]
+    if not early:
+        return []
+    names = ", ".join(f"`{job.row}` seed {job.seed} (epoch {epoch})" for job, epoch in early)
+    return [f"Tested on their best checkpoint by validation AP, from before {what} (epoch "
+            f"{first_epoch}): {names}. Two such runs of one seed and one network differ only "
+            "in what had not acted yet.", ""]
 
 
 # ---------------------------------------------------------------------------- orderings
@@ -426,7 +452,8 @@ class Writer:
         start = int(cfg.callbacks.online_flow_update.start_epoch)
         return [f"The full model trained {epochs} epoch(s); the online flow update starts at "
                 f"epoch {start} and the consensus after {warmup} warm-up epoch(s), so "
-                f"consensus acted in {max(0, epochs - warmup)} epoch(s) of this budget.", ""]
+                f"consensus acted in {max(0, epochs - warmup)} epoch(s) of this budget.", "",
+                *early_checkpoint_note(self.res.groups["table1"], warmup, "the consensus started")]
 
     def table34(self) -> None:
         g = self.cfg.table34
@@ -518,6 +545,13 @@ class Writer:
                          f"of `{g.model}` in Table 2 (± {pct(std)}): this budget cannot rank "
                          "the cells.")
         self.add("")
+        job = self.res.first(self.cfg.table1.dataset, "ours_unsup")
+        cfg = run_config(job) if job else None
+        if cfg is not None:
+            self.add(*early_checkpoint_note(
+                self.res.groups["sensitivity"],
+                int(cfg.callbacks.online_flow_update.start_epoch),
+                "the online flow update (alpha) and the consensus (tau) started"))
         self.add(*commands(self.res.groups["sensitivity"]))
 
     def complexity(self) -> None:
