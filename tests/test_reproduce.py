@@ -276,6 +276,9 @@ class _Rows:
     def row(self, dataset: str, row: str) -> Row | None:
         return self.rows.get((dataset, row))
 
+    def first(self, dataset: str, row: str) -> None:
+        return None
+
 
 def test_document_says_when_heads_did_not_learn_and_the_grid_is_within_seed_noise(tmp_path):
     from multibody.reproduce.document import Writer

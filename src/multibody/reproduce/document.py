@@ -441,10 +441,15 @@ class Writer:
         self.add(*metric_table(rows), "", *self.consensus_note(), *commands(
             self.res.groups["table1"]))
 
+    def full_model_config(self) -> DictConfig | None:
+        """The composed config of the full model's first Table 1 run (None before it ran)."""
+        job = self.res.first(self.cfg.table1.dataset, "ours_unsup")
+        return run_config(job) if job else None
+
     def consensus_note(self) -> list[str]:
         """Whether the budget let the consensus act (it starts after its warm-up epochs)."""
         job = self.res.first(self.cfg.table1.dataset, "ours_unsup")
-        cfg = run_config(job) if job else None
+        cfg = self.full_model_config()
         epochs = epochs_trained(job) if job else None
         if cfg is None or epochs is None:
             return []
@@ -545,8 +550,7 @@ class Writer:
                          f"of `{g.model}` in Table 2 (± {pct(std)}): this budget cannot rank "
                          "the cells.")
         self.add("")
-        job = self.res.first(self.cfg.table1.dataset, "ours_unsup")
-        cfg = run_config(job) if job else None
+        cfg = self.full_model_config()
         if cfg is not None:
             self.add(*early_checkpoint_note(
                 self.res.groups["sensitivity"],
