@@ -5,8 +5,10 @@ import json
 from pathlib import Path
 
 import pytest
+from omegaconf import OmegaConf
 
 from multibody.data.common import DataFormatError
+from multibody.export import resolve_checkpoint
 from multibody.training.pipeline import run_eval, run_train
 from tests.helpers import compose_config, make_data
 
@@ -153,3 +155,31 @@ def test_same_seed_gives_identical_metrics_on_cpu(tmp_path):
     )
     first.pop("train_seconds"), second.pop("train_seconds")
     assert first == second
+
+
+@pytest.mark.parametrize("which", ["best", "last"])
+def test_train_tests_the_checkpoint_test_ckpt_names(which, tmp_path):
+    """test_ckpt=last tests the final epoch even when an earlier one scored best on val;
+    metrics.json records the tested epoch, which the study's notes read."""
+    from tests.helpers import NO_LOGGER, TINY_NET, train_tiny
+
+    data = make_data(tmp_path)
+    extra = (*NO_LOGGER, *TINY_NET, "trainer.max_epochs=3", "test=true",
+             "+trainer.limit_test_batches=1", f"test_ckpt={which}")
+    out = train_tiny(tmp_path / which, data, extra)
+    tested = json.loads((out / "metrics.json").read_text())["tested_epoch"]
+    best = next(p for p in (out / "checkpoints").glob("epoch_*.ckpt"))
+    assert tested == (int(best.stem.split("_")[1]) if which == "best" else 2)
+    # evaluations and renders of the run (the study's) find the same checkpoint
+    assert resolve_checkpoint(out, "tested") == best  # no .hydra/config.yaml: best
+    (out / ".hydra").mkdir()
+    OmegaConf.save(OmegaConf.create({"test_ckpt": which}), out / ".hydra" / "config.yaml")
+    assert resolve_checkpoint(out, "tested") == (
+        best if which == "best" else out / "checkpoints" / "last.ckpt"
+    )
+
+
+def test_an_unknown_test_ckpt_is_refused_before_training(tmp_path):
+    cfg = compose_config(["test_ckpt=first", *FAST], tmp_path)
+    with pytest.raises(ValueError, match="test_ckpt must be one of"):
+        run_train(cfg)

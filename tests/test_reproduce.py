@@ -311,16 +311,14 @@ def test_document_says_when_heads_did_not_learn_and_the_grid_is_within_seed_nois
 
 
 def test_document_names_runs_tested_before_the_strategy_acted(tmp_path):
-    """A run whose best checkpoint predates the consensus is named, a later one is not."""
+    """A run tested on a checkpoint from before the consensus is named, a later one is not."""
     from multibody.reproduce.document import early_checkpoint_note, tested_epoch
     from multibody.reproduce.study import Job
 
     def trained(row: str, epoch: int) -> Job:
         job = Job("train", "d", row, 10, (), tmp_path / row)
-        (job.run_dir / "checkpoints").mkdir(parents=True)
-        (job.run_dir / "checkpoints" / f"epoch_{epoch:03d}.ckpt").write_bytes(b"")
-        (job.run_dir / "checkpoints" / "last.ckpt").write_bytes(b"")
-        (job.run_dir / "metrics.json").write_text("{}")
+        job.run_dir.mkdir(parents=True)
+        (job.run_dir / "metrics.json").write_text(json.dumps({"AP": 0.2, "tested_epoch": epoch}))
         (job.run_dir / "job.json").write_text(json.dumps({"plan": job.command()}))
         return job
 

@@ -15,6 +15,11 @@ overrides:
     - trainer.max_epochs=4
     # a wall-clock cap per run, so that the study's total stays bounded on a slower machine
     - trainer.max_time=00:00:02:00
+    # test the weights after the whole budget: at 4 epochs the unsupervised rows' validation
+    # AP often peaks at epoch 0, before the online update (epoch 1) and the consensus
+    # (epoch 2) act, so their best checkpoints were one network for half the ablation rows
+    # (docs/findings.md, session 6)
+    - test_ckpt=last
   train_datasets:
     # 4 epochs of the demo's 504 pairs take ~3.3 minutes here; at the demo's learning rate
     # (conf/experiment/demo.yaml) instead of the model configs' 2e-4: ours_sup 39.1 against

@@ -105,7 +105,8 @@ class Segmenter:
 def load(path: str | Path, device: str | torch.device = "cpu", which: str = "best") -> Segmenter:
     """A :class:`Segmenter` from an export file (``.pt``), a train.py checkpoint or a run dir.
 
-    ``which`` picks the ``best`` or ``last`` checkpoint of a run directory.
+    ``which`` picks the ``best``, ``last`` or ``tested`` checkpoint of a run directory
+    (:func:`multibody.export.resolve_checkpoint`).
     """
     net, scale = load_network(path, which)
     return Segmenter(net, scale, device)

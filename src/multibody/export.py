@@ -25,6 +25,7 @@ from typing import Any
 
 import torch
 from hydra.utils import instantiate
+from omegaconf import OmegaConf
 from torch import nn
 
 EXPORT_FORMAT = "multibody-export/1"
@@ -32,6 +33,8 @@ EXPORT_FORMAT = "multibody-export/1"
 NET_PREFIX = "net."
 #: name of the checkpoint entry where ``MultibodyModule.on_save_checkpoint`` stores the config
 CONFIG_KEY = "multibody_config"
+#: which checkpoint of a run directory (:func:`resolve_checkpoint`)
+CHECKPOINT_CHOICES = ("best", "last", "tested")
 
 
 def resolve_checkpoint(path: str | Path, which: str = "best") -> Path:
@@ -39,15 +42,21 @@ def resolve_checkpoint(path: str | Path, which: str = "best") -> Path:
 
     For a run directory (``<run>/checkpoints/*.ckpt``, as train.py writes), ``which="best"``
     picks the newest checkpoint other than ``last.ckpt`` (ModelCheckpoint keeps the best one),
-    falling back to ``last.ckpt``; ``which="last"`` takes ``last.ckpt``.
+    falling back to ``last.ckpt``; ``which="last"`` takes ``last.ckpt``; ``which="tested"``
+    the one train.py tested (the run's ``test_ckpt`` in ``<run>/.hydra/config.yaml``, best
+    when the run has no such file).
     """
-    if which not in ("best", "last"):
-        raise ValueError(f"which must be 'best' or 'last', got {which!r}")
+    if which not in CHECKPOINT_CHOICES:
+        raise ValueError(f"which must be one of {CHECKPOINT_CHOICES}, got {which!r}")
     path = Path(path)
     if path.is_file():
         return path
     if not path.is_dir():
         raise FileNotFoundError(f"no checkpoint file or run directory at {path}")
+    if which == "tested":
+        run_config = path / ".hydra" / "config.yaml"
+        tested = OmegaConf.load(run_config).get("test_ckpt") if run_config.is_file() else None
+        which = tested or "best"
     folder = path / "checkpoints" if (path / "checkpoints").is_dir() else path
     last = folder / "last.ckpt"
     best = sorted(
@@ -155,7 +164,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("checkpoint", help="a train.py checkpoint (.ckpt) or run directory")
     parser.add_argument("out", help="the export file to write (.pt)")
     parser.add_argument(
-        "--which", choices=("best", "last"), default="best", help="checkpoint of a run dir"
+        "--which", choices=CHECKPOINT_CHOICES, default="best", help="checkpoint of a run dir"
     )
     args = parser.parse_args(argv)
     try:

@@ -11,7 +11,6 @@ import json
 import math
 import os
 import platform
-import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from datetime import datetime, timezone
@@ -22,7 +21,6 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from multibody.export import resolve_checkpoint
 from multibody.report import TABLE_KEYS, Row, Run, aggregate, format_cell, read_metrics
 from multibody.reproduce import plots
 from multibody.reproduce.runner import compose_run
@@ -169,14 +167,10 @@ def epochs_trained(job: Job) -> int | None:
 
 
 def tested_epoch(job: Job) -> int | None:
-    """Epoch of the checkpoint a finished train.py run was tested on (its best by the
-    monitored metric, ``epoch_NNN.ckpt``); None if the run has no such file."""
-    try:
-        name = resolve_checkpoint(job.run_dir, "best").name
-    except FileNotFoundError:
-        return None
-    match = re.fullmatch(r"epoch_(\d+)\.ckpt", name)
-    return int(match.group(1)) if match else None
+    """The last epoch whose training the checkpoint a finished train.py run was tested on
+    includes (``tested_epoch`` of its metrics.json); None for a run that did not record it."""
+    epoch = read_metrics(job.run_dir / "metrics.json").get("tested_epoch")
+    return None if epoch is None else int(epoch)
 
 
 def early_checkpoint_note(jobs: Sequence[Job], first_epoch: int, what: str) -> list[str]:
@@ -187,8 +181,8 @@ def early_checkpoint_note(jobs: Sequence[Job], first_epoch: int, what: str) -> l
     if not early:
         return []
     names = ", ".join(f"`{job.row}` seed {job.seed} (epoch {epoch})" for job, epoch in early)
-    return [f"Tested on their best checkpoint by validation AP, from before {what} (epoch "
-            f"{first_epoch}): {names}. Two such runs of one seed and one network differ only "
+    return [f"Tested on a checkpoint from before {what} (epoch {first_epoch}): {names}. "
+            "Two such runs of one seed and one network differ only "
             "in what had not acted yet.", ""]
 
 

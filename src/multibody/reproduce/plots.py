@@ -105,16 +105,16 @@ def plot_training_curves(runs: Mapping[str, Path], path: Path) -> Path:
 
 def first_test_scenes(run_dir: Path, count: int) -> list[str]:
     """The first ``count`` scene ids of the test split of a train.py run's dataset."""
-    config = read_checkpoint(resolve_checkpoint(run_dir, "best"))[CONFIG_KEY]
+    config = read_checkpoint(resolve_checkpoint(run_dir, "tested"))[CONFIG_KEY]
     dataset = instantiate(config["dataset"]["datamodule"]).dataset("test")
     return list(dict.fromkeys(key.scene for key in dataset.pairs))[:count]
 
 
 def render_scenes(run_dir: Path, out_dir: Path, count: int, dpi: int) -> list[Path]:
     """Segmentation renders (prediction and ground truth, first pair of each scene) of the
-    first ``count`` test scenes by the run's best checkpoint."""
+    first ``count`` test scenes by the checkpoint the run was tested on."""
     renders = []
     for scene in first_test_scenes(run_dir, count):
-        pngs = visualise_scene(run_dir, scene, out_dir, dpi=dpi, ply=False)
+        pngs = visualise_scene(run_dir, scene, out_dir, which="tested", dpi=dpi, ply=False)
         renders.append(pngs[0])
     return renders

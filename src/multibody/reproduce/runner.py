@@ -93,7 +93,7 @@ def run_job(job: Job) -> str:
         overrides = list(job.overrides)
         checkpoint = None
         if job.checkpoint_of is not None:
-            checkpoint = resolve_checkpoint(job.checkpoint_of, "best")
+            checkpoint = resolve_checkpoint(job.checkpoint_of, "tested")
             overrides.append(f"ckpt_path={checkpoint}")
         cfg = compose_run(job.kind, overrides, job.run_dir)
         save_hydra_files(cfg, overrides, job.run_dir)

@@ -37,7 +37,7 @@ class Job:
 
     ``overrides``: Hydra overrides (train / eval / motion_probe) or command-line options
     (complexity). ``checkpoint_of``: for an eval of a trained network, the run directory
-    whose best checkpoint it tests (known only once that run is done).
+    whose tested checkpoint (its ``test_ckpt``) it evaluates (known only once that run is done).
     """
 
     kind: str
@@ -55,10 +55,10 @@ class Job:
 
     def command(self, checkpoint: str | Path | None = None) -> str:
         """The shell command that runs this job on its own (``checkpoint``: the resolved
-        ``ckpt_path``, else a placeholder naming the run whose best checkpoint it is)."""
+        ``ckpt_path``, else a placeholder naming the run whose tested checkpoint it is)."""
         args = list(self.overrides)
         if self.checkpoint_of is not None:
-            args.append(f"ckpt_path={checkpoint or f'<best checkpoint of {self.checkpoint_of}>'}")
+            args.append(f"ckpt_path={checkpoint or f'<tested checkpoint of {self.checkpoint_of}>'}")
         if self.kind in ("train", "eval"):
             args.append(f"hydra.run.dir={self.run_dir}")
         elif self.kind == "motion_probe":

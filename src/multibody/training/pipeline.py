@@ -116,6 +116,28 @@ def best_checkpoint(trainer: L.Trainer) -> str | None:
     return None
 
 
+#: ``test_ckpt`` choices of train.py
+TEST_CHECKPOINTS = ("best", "last")
+
+
+def tested_checkpoint(trainer: L.Trainer, which: str, output_dir: str) -> str | None:
+    """The checkpoint train.py tests (``which``: best or last), or None for the weights in
+    memory (no checkpoint written: they are the last ones)."""
+    return best_checkpoint(trainer) if which == "best" else _resolve_ckpt("last", output_dir)
+
+
+def checkpoint_epoch(path: str | None, trainer: L.Trainer) -> int:
+    """The last epoch (0-based) whose training the weights of a checkpoint include, or of the
+    weights in memory: the epoch in progress at a mid-epoch save, the final one at the end.
+    (A checkpoint's ``epoch`` entry counts completed epochs at the end of training instead.)"""
+    if path is None:
+        progress = trainer.fit_loop.epoch_progress.state_dict()
+    else:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=False)
+        progress = checkpoint["loops"]["fit_loop"]["epoch_progress"]
+    return int(progress["current"]["started"]) - 1
+
+
 def _resolve_ckpt(ckpt_path: str | None, output_dir: str) -> str | None:
     if ckpt_path == "last":
         path = Path(output_dir) / "checkpoints" / "last.ckpt"
@@ -140,12 +162,15 @@ def build(cfg: DictConfig) -> tuple[L.LightningDataModule, L.LightningModule, L.
 
 
 def run_train(cfg: DictConfig) -> dict[str, float]:
-    """Fit (``cfg.train``), then test the best checkpoint (``cfg.test``); returns test metrics."""
+    """Fit (``cfg.train``), then test the ``cfg.test_ckpt`` checkpoint (``cfg.test``); returns
+    test metrics."""
     if not cfg.model.get("trainable", True):
         raise ValueError(
             f"model={choice('model')} is a training-free baseline: run it with "
             f"`python eval.py model={choice('model')} dataset=...`"
         )
+    if cfg.get("test_ckpt", "best") not in TEST_CHECKPOINTS:
+        raise ValueError(f"test_ckpt must be one of {TEST_CHECKPOINTS}, got {cfg.test_ckpt!r}")
     prepare(cfg)
     datamodule, model, trainer = build(cfg)
     output_dir = cfg.paths.output_dir
@@ -157,11 +182,11 @@ def run_train(cfg: DictConfig) -> dict[str, float]:
     fit_seconds = time.perf_counter() - start
     results: dict[str, float] = {}
     if cfg.get("test", True):
-        trainer.test(
-            model, datamodule=datamodule, ckpt_path=best_checkpoint(trainer), weights_only=False
-        )
+        ckpt = tested_checkpoint(trainer, cfg.get("test_ckpt", "best"), output_dir)
+        trainer.test(model, datamodule=datamodule, ckpt_path=ckpt, weights_only=False)
         results = dict(model.test_results)
         results["train_seconds"] = fit_seconds
+        results["tested_epoch"] = checkpoint_epoch(ckpt, trainer)
         write_metrics(results, output_dir)
         print_table(results, f"test: {choice('model')} on {choice('dataset')}")
     metric = cfg.get("optimized_metric")

@@ -1,6 +1,6 @@
 """``python -m multibody.viz RUN_DIR_OR_CKPT --scene ID [--out DIR] [--split test]``.
 
-Loads the checkpoint (a run directory's best checkpoint, or ``--which last``), rebuilds the
+Loads the checkpoint (a run directory's best checkpoint, or ``--which last | tested``), rebuilds the
 run's network and dataset from the config stored in it (``multibody_config``), runs the
 network on every frame pair of scene ``ID`` and writes, per pair, ``<scene>_<k>-<l>.png``
 (both frames by predicted part with motion arrows, and by ground truth) and four coloured
@@ -16,6 +16,7 @@ from hydra.utils import instantiate
 from torch.utils.data import default_collate
 
 from multibody.export import (
+    CHECKPOINT_CHOICES,
     CONFIG_KEY,
     build_net,
     net_state_dict,
@@ -78,7 +79,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--scene", required=True, help="scene id in the split, e.g. 000006")
     parser.add_argument("--out", default=None, help="output folder (default <run_dir>/viz)")
     parser.add_argument("--split", default="test", choices=("train", "val", "test"))
-    parser.add_argument("--which", default="best", choices=("best", "last"))
+    parser.add_argument("--which", default="best", choices=CHECKPOINT_CHOICES)
     parser.add_argument("--root", default=None, help="dataset root, if moved since training")
     parser.add_argument("--no-ply", action="store_true", help="write PNGs only")
     parser.add_argument("--point-size", type=float, default=RenderStyle.point_size)
