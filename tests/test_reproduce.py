@@ -71,7 +71,8 @@ def test_smoke_study_writes_every_table_plot_and_ordering(smoke):
     assert len(rows) == 7 and all(line.split("|")[3].strip() != "-" for line in rows)
     assert "Machine:" in text and "exact commands" in text
     # the budgets the runs had (smoke: one epoch, one batch), the categories of each split
-    assert "Training budget per run: articulated" in text and "trainer.max_epochs=1" in text
+    assert "Training budget (and tested checkpoint) per run: articulated" in text
+    assert "trainer.max_epochs=1" in text
     splits = [rf"{s} \((\d+)\): " for s in ("train", "val", "test")]
     assert re.search("categories " + "[^;]*; ".join(splits), text), "no split categories"
     assert re.search(r"disjoint object categories \(\d+ for training\)", text)

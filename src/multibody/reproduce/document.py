@@ -141,8 +141,9 @@ def data_summary(cfg: DictConfig, categories: dict[str, list[str]] | None) -> st
 
 
 def training_budget(job: Job) -> str:
-    """The training-length overrides (``trainer.max_*``, ``trainer.limit_*``) of a train job."""
-    keys = ("trainer.max_", "trainer.limit_")
+    """The training-length overrides (``trainer.max_*``, ``trainer.limit_*``) of a train job,
+    and which checkpoint it tests (``test_ckpt``)."""
+    keys = ("trainer.max_", "trainer.limit_", "test_ckpt=")
     return " ".join(o for o in job.overrides if o.lstrip("+").startswith(keys)) or "-"
 
 
@@ -391,7 +392,7 @@ class Writer:
             f"- Wall time of all runs: {self.res.total_seconds() / 60:.1f} min",
             f"- Seeds: {self.seeds} per Table 2 learned row, {self.cfg.other_seeds} per other "
             f"learned row, starting at {self.cfg.seed}; mean ± sample std over seeds",
-            f"- Training budget per run: {self.budgets()}",
+            f"- Training budget (and tested checkpoint) per run: {self.budgets()}",
             "- AP, PQ, F1, Pre, Rec, mIoU, RI in percent, EPE3D in scene units (the EPE3D of "
             "a classical baseline is that of the cold-start flow it clusters)", "")
         failed = self.res.failed()
