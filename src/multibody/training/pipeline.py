@@ -18,6 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 from rich.console import Console
 from rich.table import Table
 
+from multibody.export import read_checkpoint
 from multibody.metrics import SegmentationMetrics
 
 log = logging.getLogger(__name__)
@@ -133,8 +134,7 @@ def checkpoint_epoch(path: str | None, trainer: L.Trainer) -> int:
     if path is None:
         progress = trainer.fit_loop.epoch_progress.state_dict()
     else:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=False)
-        progress = checkpoint["loops"]["fit_loop"]["epoch_progress"]
+        progress = read_checkpoint(path)["loops"]["fit_loop"]["epoch_progress"]
     return int(progress["current"]["started"]) - 1
 
 
@@ -169,8 +169,9 @@ def run_train(cfg: DictConfig) -> dict[str, float]:
             f"model={choice('model')} is a training-free baseline: run it with "
             f"`python eval.py model={choice('model')} dataset=...`"
         )
-    if cfg.get("test_ckpt", "best") not in TEST_CHECKPOINTS:
-        raise ValueError(f"test_ckpt must be one of {TEST_CHECKPOINTS}, got {cfg.test_ckpt!r}")
+    test_ckpt = cfg.get("test_ckpt", "best")
+    if test_ckpt not in TEST_CHECKPOINTS:
+        raise ValueError(f"test_ckpt must be one of {TEST_CHECKPOINTS}, got {test_ckpt!r}")
     prepare(cfg)
     datamodule, model, trainer = build(cfg)
     output_dir = cfg.paths.output_dir
@@ -182,7 +183,7 @@ def run_train(cfg: DictConfig) -> dict[str, float]:
     fit_seconds = time.perf_counter() - start
     results: dict[str, float] = {}
     if cfg.get("test", True):
-        ckpt = tested_checkpoint(trainer, cfg.get("test_ckpt", "best"), output_dir)
+        ckpt = tested_checkpoint(trainer, test_ckpt, output_dir)
         trainer.test(model, datamodule=datamodule, ckpt_path=ckpt, weights_only=False)
         results = dict(model.test_results)
         results["train_seconds"] = fit_seconds
