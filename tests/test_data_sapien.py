@@ -257,3 +257,44 @@ def test_dataset_config_instantiates(name, fixture_root, tmp_path):
     dm.root = root  # the same config reads a dataset placed at its root
     dm.setup("test")
     assert len(dm.dataset("test")) == 4
+
+
+def test_sapien_protocol_trains_on_shapepart_and_tests_on_sapien(tmp_path):
+    """OGC's and the authors' SAPIEN protocol: train/val from mbs-shapepart, test from
+    mbs-sapien; each split reads its own subset, and a missing one is named."""
+    rng = np.random.default_rng(1)
+    ids = {"mbs-shapepart": {"train": [1, 2], "val": [3], "test": []},
+           "mbs-sapien": {"train": [], "val": [], "test": [5]}}
+    scenes = {}
+    for subset, meta in ids.items():
+        for i in meta["train"] + meta["val"] + meta["test"]:
+            scenes[subset, i] = make_scene(rng)
+            write_npz(tmp_path / subset / "data" / f"{i:06d}.npz", scenes[subset, i])
+        (tmp_path / subset / "meta.json").write_text(json.dumps(meta))
+    cfg = OmegaConf.create(
+        {"paths": {"data_dir": str(tmp_path)}, "seed": 0,
+         "dataset": OmegaConf.load(CONF / "sapien.yaml")}
+    )
+    dm = instantiate(cfg.dataset.datamodule)
+    dm.root = tmp_path
+    dm.setup()
+    assert {p.scene for p in dm.dataset("train").pairs} == {"000001", "000002"}
+    assert {p.scene for p in dm.dataset("val").pairs} == {"000003"}
+    assert {p.scene for p in dm.dataset("test").pairs} == {"000005"}
+    np.testing.assert_array_equal(
+        dm.dataset("test")[0]["pc1"].numpy(), scenes["mbs-sapien", 5]["pc"][0]
+    )
+    # scene 000001 exists only in mbs-shapepart: the test split must not read it from there
+    assert not (tmp_path / "mbs-sapien" / "data" / "000001.npz").exists()
+
+    (tmp_path / "mbs-shapepart" / "meta.json").unlink()
+    (tmp_path / "mbs-shapepart" / "data").rename(tmp_path / "elsewhere")
+    (tmp_path / "mbs-shapepart").rmdir()
+    only_test = SapienDataModule(str(tmp_path), subset="mbs-shapepart", test_subset="mbs-sapien")
+    only_test.setup("test")  # an evaluation-only user needs the test subset alone
+    assert len(only_test.dataset("test")) == len(EVAL_PAIRS)
+    with pytest.raises(DataFormatError, match="mbs-shapepart"):
+        only_test.setup("fit")
+    with pytest.raises(ValueError, match="test_subset"):
+        SapienDataModule(str(tmp_path), test_subset="mbs-sapien", subset="mbs-shapepart",
+                         generate={"kind": "articulated", "scenes": 1, "seed": 0})

@@ -5,6 +5,8 @@ datamodule:
   _target_: multibody.data.sapien.SapienDataModule
   root: ${paths.data_dir}/articulated_small
   subset: mbs-sapien
+  # generated data holds all three splits in one subset
+  test_subset: null
   flow_method: flowstep3d
   # training pairs (null: the split's default (0,1), (1,2), (2,3)). Both directions, as OGC's
   # flow_preds hold them: frame 2 of each pair gets the reverse pair's flow and so its own

@@ -1,10 +1,14 @@
 # SAPIEN articulated objects in the MultiBodySync release layout (data/README.md):
-# <root>/mbs-sapien/{meta.json,data/%06d.npz,flow_preds/}. Set subset: mbs-shapepart for the
-# ShapeNet-part release in the same layout.
+# <root>/<subset>/{meta.json,data/%06d.npz,flow_preds/}. The protocol of OGC and the authors
+# (their train_seg.py / test_seg.py): train and validate on the ShapeNet-part release
+# mbs-shapepart, test on mbs-sapien.
 datamodule:
   _target_: multibody.data.sapien.SapienDataModule
   root: ${paths.data_dir}/sapien
-  subset: mbs-sapien
+  # train and val splits
+  subset: mbs-shapepart
+  # test split (null: the same subset)
+  test_subset: mbs-sapien
   flow_method: flowstep3d
   # training pairs (null: the split's default (0,1), (1,2), (2,3)). Both directions, as OGC's
   # flow_preds hold them: frame 2 of each pair gets the reverse pair's flow and so its own

@@ -250,8 +250,12 @@ class SapienDataset(SceneFlowPreds, PairDataset):
 class SapienDataModule(PairDataModule):
     """DataModule over a MultiBodySync-layout dataset at ``<root>/<subset>``.
 
-    Options beyond :class:`PairDataModule`'s (``flow_method``, ``num_points``, ...) are those
-    of :class:`SapienDataset`. A generated dataset is written into ``subset``.
+    ``subset`` holds the train and val splits, ``test_subset`` the test split (None: ``subset``
+    too). The SAPIEN protocol of OGC and the authors trains and validates on ``mbs-shapepart``
+    and tests on ``mbs-sapien`` (``conf/dataset/sapien.yaml``); generated data holds all three
+    splits in one subset. Options beyond :class:`PairDataModule`'s (``flow_method``,
+    ``num_points``, ...) are those of :class:`SapienDataset`. A generated dataset is written
+    into ``subset``.
     ``train_view_pairs`` replaces the training split's pairs only (``view_pairs`` would change
     every split's), e.g. both directions of each pair, as OGC's ``flow_preds`` hold them.
     """
@@ -263,11 +267,18 @@ class SapienDataModule(PairDataModule):
         self,
         root: str,
         subset: str = "mbs-sapien",
+        test_subset: str | None = None,
         train_view_pairs: Sequence[Sequence[int]] | None = None,
         **options: Any,
     ) -> None:
         super().__init__(root, subset=subset, **options)
         self.subset = subset
+        self.test_subset = subset if test_subset is None else test_subset
+        if self.generate is not None and self.test_subset != subset:
+            raise ValueError(
+                f"SapienDataModule: generated data holds all splits in subset {subset!r}, "
+                f"but test_subset is {self.test_subset!r}; set test_subset to null"
+            )
         self.train_view_pairs = (
             None if train_view_pairs is None else [(int(k), int(l)) for k, l in train_view_pairs]
         )
@@ -276,10 +287,16 @@ class SapienDataModule(PairDataModule):
         kwargs = super().dataset_kwargs(split)
         if split == "train" and self.train_view_pairs is not None:
             kwargs["view_pairs"] = self.train_view_pairs
+        if split == "test":
+            kwargs["subset"] = self.test_subset
         return kwargs
 
     def is_present(self) -> bool:
-        return (self.root / self.subset / "meta.json").is_file()
+        # either subset suffices: an evaluation-only user may hold just the test subset, and
+        # each split's dataset names its own missing folder
+        return any(
+            (self.root / name / "meta.json").is_file() for name in {self.subset, self.test_subset}
+        )
 
     def generator_options(self) -> dict[str, Any]:
         return {"subset": self.subset}
