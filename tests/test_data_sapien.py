@@ -298,3 +298,16 @@ def test_sapien_protocol_trains_on_shapepart_and_tests_on_sapien(tmp_path):
     with pytest.raises(ValueError, match="test_subset"):
         SapienDataModule(str(tmp_path), test_subset="mbs-sapien", subset="mbs-shapepart",
                          generate={"kind": "articulated", "scenes": 1, "seed": 0})
+
+
+def test_test_motion_pairs_add_a_second_test_loader(fixture_root):
+    root, _ = fixture_root
+    motion = [[0, 2], [3, 0]]
+    dm = SapienDataModule(str(root), batch_size=2, test_motion_pairs=motion)
+    dm.setup("test")
+    seg_loader, motion_loader = dm.test_dataloader()
+    assert [(p.k, p.l) for p in seg_loader.dataset.pairs] == list(EVAL_PAIRS)
+    assert [(p.scene, p.k, p.l) for p in motion_loader.dataset.pairs] == [
+        ("000012", 0, 2), ("000012", 3, 0)
+    ]
+    assert not isinstance(SapienDataModule(str(root)).test_dataloader(), list)

@@ -50,6 +50,14 @@ def test_eval_runs_a_baseline_and_writes_metrics(tmp_path):
     for key in ("AP", "PQ", "F1", "Pre", "Rec", "mIoU", "RI"):
         assert 0.0 <= written[key] <= 1.0
     assert written["EPE3D"] > 0  # the noisy cold-start flow it clustered
+    # the config's motion pairs are the learned model's: a baseline scores its input flow on
+    # the pairs it segments, so the result is the same without them
+    single = compose_config(
+        ["model=dbscan", f"dataset.datamodule.root={data}",
+         "dataset.datamodule.test_motion_pairs=null", *EVAL_FAST],
+        tmp_path / "single", "eval", data_dir=data,
+    )
+    assert run_eval(single) == pytest.approx(results)
 
 
 def read_epoch_losses(run_dir: Path) -> list[float]:
@@ -108,6 +116,31 @@ def test_eval_tests_a_checkpoint(tiny_run, tmp_path):
         pytest.approx(results)
     )
     assert 0.0 <= results["AP"] <= 1.0 and results["EPE3D"] > 0
+
+
+def test_flow_and_motion_are_scored_on_the_test_motion_pairs(tiny_run, tmp_path):
+    """Segmentation on the split's pairs, flow and motion on ``test_motion_pairs`` (SAPIEN: all
+    12 ordered pairs); naming the segmentation pairs gives the single-loader numbers exactly."""
+    data = tiny_run.parent / "articulated"
+    ckpt = tiny_run / "checkpoints" / "last.ckpt"
+
+    def evaluate(name: str, pairs: str | None) -> dict[str, float]:
+        extra = [] if pairs is None else [f"dataset.datamodule.test_motion_pairs={pairs}"]
+        cfg = compose_config(
+            [f"ckpt_path={ckpt}", f"dataset.datamodule.root={data}", *extra, *EVAL_FAST],
+            tmp_path / name, "eval", data_dir=data,
+        )
+        return run_eval(cfg)
+
+    all_pairs = evaluate("all", None)  # the articulated config's 12 ordered pairs
+    single = evaluate("single", "null")
+    same = evaluate("same", "[[0,1],[1,2],[2,3],[3,2]]")
+    seg_keys = ("AP", "PQ", "F1", "Pre", "Rec", "mIoU", "RI")
+    motion_keys = ("EPE3D", "AccS", "AccR", "Outlier", "MotionEPE3D", "RotErr", "TransErr")
+    for run in (all_pairs, same):
+        assert {k: run[k] for k in seg_keys} == {k: single[k] for k in seg_keys}
+    assert {k: same[k] for k in motion_keys} == pytest.approx({k: single[k] for k in motion_keys})
+    assert all_pairs["EPE3D"] != pytest.approx(single["EPE3D"])
 
 
 @pytest.mark.slow

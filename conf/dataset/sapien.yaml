@@ -15,6 +15,9 @@ datamodule:
   # dynamic-loss term, as in OGC's trainer (twice the pairs per epoch)
   train_view_pairs: [[0, 1], [1, 0], [1, 2], [2, 1], [2, 3], [3, 2]]
   num_points: ${dataset.scale.num_points}
+  # pairs on which flow and motion are scored at test: all ordered pairs of the 4 frames, as
+  # MultiBodySync and the paper's authors (eq_test_2head_oa_icp.py); segmentation keeps its pairs
+  test_motion_pairs: [[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3], [1, 0], [2, 0], [3, 0], [2, 1], [3, 1], [3, 2]]
   batch_size: 8
   eval_batch_size: 8
   num_workers: 0

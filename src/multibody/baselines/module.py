@@ -50,7 +50,11 @@ class ClusteringModel(L.LightningModule):
                           for p, f in zip(pts, fl, strict=True)])
         return torch.from_numpy(masks).to(pc1.device)
 
-    def test_step(self, batch: dict[str, Any], batch_idx: int) -> None:
+    def test_step(self, batch: dict[str, Any], batch_idx: int, dataloader_idx: int = 0) -> None:
+        if dataloader_idx > 0:
+            # the motion pairs (test_motion_pairs): a baseline's flow is its input flow, scored
+            # on the pairs it segments
+            return
         flow = self.flow_source(batch, self.trainer.datamodule.dataset("test"))
         masks = self.segment_batch(batch["pc1"], flow)
         self.seg_metrics.update(masks, batch["segm1"], list(batch["scene"]), batch["pair_index"])
@@ -60,5 +64,6 @@ class ClusteringModel(L.LightningModule):
         results = {**self.seg_metrics.compute(), **self.flow_metrics.compute()}
         self.seg_metrics.reset()
         self.flow_metrics.reset()
-        self.log_dict({f"test/{k}": v for k, v in results.items()}, sync_dist=False)
+        self.log_dict({f"test/{k}": v for k, v in results.items()}, sync_dist=False,
+                      add_dataloader_idx=False)
         self.test_results = results

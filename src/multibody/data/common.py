@@ -377,10 +377,18 @@ class PairDataModule(L.LightningDataModule):
     ``validate``: how many pairs of each split :meth:`setup` reads and checks up front:
     ``first`` (default; catches a systematic format error before any training step),
     ``all`` (one full pass: every file of the splits checked before training) or ``none``.
+    ``test_motion_pairs``: frame pairs of the test scenes on which flow and motion are scored,
+    when the protocol scores them on other pairs than the segmentation (SAPIEN: all ordered
+    pairs, as MultiBodySync and the paper). :meth:`test_dataloader` then returns two loaders,
+    the segmentation pairs first; None keeps one loader for both.
     """
 
     layout_hint: str = ""
     dataset_class: type[PairDataset] | None = None
+    #: the ``dataset_class`` parameter that sets a split's frame pairs (None: it has none)
+    pairs_option: str | None = None
+    #: the dataset name of the test scenes on the motion pairs (see ``test_motion_pairs``)
+    TEST_MOTION = "test_motion"
     #: Parameters of ``dataset_class`` that the DataModule sets itself (per split).
     _own_dataset_params: frozenset[str] = frozenset({"root", "split", "augmentation", "seed"})
 
@@ -396,9 +404,15 @@ class PairDataModule(L.LightningDataModule):
         generate: Mapping[str, Any] | None = None,
         min_parts: int = 2,
         validate: str = "first",
+        test_motion_pairs: Sequence[Sequence[int]] | None = None,
         **dataset_options: Any,
     ) -> None:
         super().__init__()
+        if test_motion_pairs is not None and self.pairs_option is None:
+            raise ValueError(f"{type(self).__name__} takes no test_motion_pairs")
+        self.test_motion_pairs = (
+            None if test_motion_pairs is None else [(int(k), int(l)) for k, l in test_motion_pairs]
+        )
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         if min_parts < 1:
@@ -473,16 +487,21 @@ class PairDataModule(L.LightningDataModule):
     def make_dataset(self, split: str, augmentation: Augmentation | None) -> PairDataset:
         if self.dataset_class is None:
             raise NotImplementedError(f"{type(self).__name__} sets no dataset_class")
+        kwargs = self.dataset_kwargs(split)
+        if split == self.TEST_MOTION:
+            split = "test"
+            kwargs = {**self.dataset_kwargs(split), self.pairs_option: self.test_motion_pairs}
         return self.dataset_class(
-            self.root,
-            split=split,
-            augmentation=augmentation,
-            seed=self.seed,
-            **self.dataset_kwargs(split),
+            self.root, split=split, augmentation=augmentation, seed=self.seed, **kwargs
         )
 
+    def test_splits(self) -> tuple[str, ...]:
+        """The datasets the test stage scores: test, then test_motion if that is set."""
+        return ("test",) if self.test_motion_pairs is None else ("test", self.TEST_MOTION)
+
     def dataset(self, split: str) -> PairDataset:
-        """The dataset of ``split`` (train / val / test), built on first use and cached."""
+        """The dataset of ``split`` (train / val / test, or test_motion: the test scenes on
+        ``test_motion_pairs``), built on first use and cached."""
         if split not in self.datasets:
             aug = self.augmentation if split == "train" else self.eval_augmentation
             dataset = self.make_dataset(split, aug)
@@ -496,8 +515,8 @@ class PairDataModule(L.LightningDataModule):
             raise DataFormatError(
                 f"{self.root} does not hold this dataset; expected layout: {self.layout_hint}"
             )
-        splits = {"fit": ("train", "val"), "validate": ("val",), "test": ("test",)}
-        for split in splits.get(stage or "", ("train", "val", "test")):
+        splits = {"fit": ("train", "val"), "validate": ("val",), "test": self.test_splits()}
+        for split in splits.get(stage or "", ("train", "val", *self.test_splits())):
             self.check_pairs(self.dataset(split))
 
     def check_pairs(self, dataset: PairDataset) -> None:
@@ -521,7 +540,8 @@ class PairDataModule(L.LightningDataModule):
             ds, EpochSampler(ds, self.seed), batch_size=self.batch_size, **self._loader_options()
         )
 
-    def _eval_loader(self, split: str) -> DataLoader:
+    def eval_dataloader(self, split: str) -> DataLoader:
+        """The unshuffled loader of one evaluated dataset (val, test or test_motion)."""
         ds = self.dataset(split)
         sampler = None
         if dist.is_available() and dist.is_initialized():
@@ -533,16 +553,19 @@ class PairDataModule(L.LightningDataModule):
         )
 
     def val_dataloader(self) -> DataLoader:
-        return self._eval_loader("val")
+        return self.eval_dataloader("val")
 
-    def test_dataloader(self) -> DataLoader:
-        return self._eval_loader("test")
+    def test_dataloader(self) -> DataLoader | list[DataLoader]:
+        loaders = [self.eval_dataloader(split) for split in self.test_splits()]
+        return loaders[0] if len(loaders) == 1 else loaders
 
 
 class SplitPairsDataModule(PairDataModule):
     """A DataModule whose datasets take ``pairs``: ``test_pairs`` for the test split,
     ``train_pairs`` for train and val (OGC's convention); ``None`` keeps the dataset's
     default pairs of that split."""
+
+    pairs_option = "pairs"
 
     def __init__(
         self,

@@ -262,6 +262,7 @@ class SapienDataModule(PairDataModule):
 
     layout_hint = LAYOUT_HINT
     dataset_class = SapienDataset
+    pairs_option = "view_pairs"
 
     def __init__(
         self,

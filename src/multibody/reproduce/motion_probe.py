@@ -121,7 +121,7 @@ def run_probe(cfg: DictConfig, steps: int, batch_size: int, lr: float,
     results: dict[str, float] = {"train_seconds": seconds, "final_loss": losses[-1]}
     # the train split without its (random) training order: a fixed set of seen parts
     seen = DataLoader(datamodule.dataset("train"), batch_size=batch_size)
-    for split, loader in (("train", seen), ("test", datamodule.test_dataloader())):
+    for split, loader in (("train", seen), ("test", datamodule.eval_dataloader("test"))):
         errors = motion_errors(net, loader, num_slots, max_batches)
         results.update({f"{k}_{split}": v for k, v in errors.items()})
     return results

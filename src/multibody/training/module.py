@@ -178,11 +178,14 @@ class MultibodyModule(L.LightningModule):
         flow, kabsch, beta = self._frame_signal(pc2, flow, out["masks2"][rows], rot, trans)
         return {"rows": rows, "flow": flow, "kabsch": kabsch, "beta": beta}
 
-    def _evaluate(self, batch: dict, split: str) -> None:
+    def _evaluate(self, batch: dict, split: str, seg: bool = True, motion: bool = True) -> None:
         out = self.net(batch["pc1"], batch["pc2"])
-        self.metrics[f"{split}_seg"].update(
-            out["masks1"], batch["segm1"], list(batch["scene"]), frame_index=batch["pair_index"]
-        )
+        if seg:
+            self.metrics[f"{split}_seg"].update(
+                out["masks1"], batch["segm1"], list(batch["scene"]), frame_index=batch["pair_index"]
+            )
+        if not motion:
+            return
         pred_flow = rigid_flow(batch["pc1"], out["masks1"], out["rot"], out["trans"])
         self.metrics[f"{split}_flow"].update(pred_flow, batch["flow"])
         self.metrics[f"{split}_motion"].update(
@@ -199,6 +202,8 @@ class MultibodyModule(L.LightningModule):
             {f"{split}/{k}": v for k, v in results.items()},
             prog_bar=split == "val",
             sync_dist=False,
+            # one set of test metrics over both loaders when test_motion_pairs is set
+            add_dataloader_idx=False,
         )
         return results
 
@@ -208,8 +213,13 @@ class MultibodyModule(L.LightningModule):
     def on_validation_epoch_end(self) -> None:
         self._log_epoch("val")
 
-    def test_step(self, batch: dict, batch_idx: int) -> None:
-        self._evaluate(batch, "test")
+    def test_step(self, batch: dict, batch_idx: int, dataloader_idx: int = 0) -> None:
+        # with test_motion_pairs, loader 0 holds the segmentation pairs and loader 1 the pairs
+        # on which flow and motion are scored (PairDataModule)
+        loaders = self.trainer.test_dataloaders
+        separate = isinstance(loaders, list | tuple) and len(loaders) > 1
+        self._evaluate(batch, "test", seg=dataloader_idx == 0,
+                       motion=not separate or dataloader_idx == 1)
 
     def on_test_epoch_end(self) -> None:
         self.test_results = self._log_epoch("test")
