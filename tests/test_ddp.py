@@ -85,9 +85,10 @@ def oracle_segmentation(loader: DataLoader) -> dict[str, float]:
 
 
 def evaluated_frames(trainer) -> int:
-    """Frames the test loaders of all ranks hold (padding included)."""
+    """Frames the segmentation test loaders of all ranks hold (padding included); the second
+    loader holds the motion pairs (the articulated config's test_motion_pairs)."""
     counts = [None] * trainer.world_size
-    dist.all_gather_object(counts, len(trainer.test_dataloaders.sampler))
+    dist.all_gather_object(counts, len(trainer.test_dataloaders[0].sampler))
     return sum(counts)
 
 
@@ -113,7 +114,7 @@ def ddp_main(out: Path, data: Path) -> None:
     report["odd"] = checkpoint_metrics(trainer, model, ckpt, datamodule=datamodule)
     report["odd_frames"] = evaluated_frames(trainer)
     # uneven shares (4 + 3 frames): the cat-reduced states gather unequal lengths
-    report["oracle_odd"] = oracle_segmentation(datamodule.test_dataloader())
+    report["oracle_odd"] = oracle_segmentation(datamodule.eval_dataloader("test"))
     if trainer.is_global_zero:
         (out / "ddp.json").write_text(json.dumps(report, indent=2))
     # tear gloo down before exit: left to interpreter shutdown, its threads were once destroyed
