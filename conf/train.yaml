@@ -25,5 +25,14 @@ test: true
 test_ckpt: best
 # resume from this checkpoint (a path, or "last" for <output_dir>/checkpoints/last.ckpt)
 ckpt_path: null
+# Two quirks of OGC's evaluation code, reproduced bit for bit when true (off: the protocol as
+# stated; both differ from it only on some inputs, multibody/metrics/segmentation.py):
+# ogc_confidence_indexing: a prediction's confidence read over another slot's points once the
+#   ignore rule dropped an earlier slot (ignore_npoint_thresh > 0: KITTI-SF);
+# ogc_pair_label_compression: an object absent from a frame but present in its partner counts
+#   as an empty GT row (IoU 0) in that frame's mIoU (threshold 0: e.g. OGC-DRSV).
+metrics:
+  ogc_confidence_indexing: false
+  ogc_pair_label_compression: false
 # the metric that checkpointing, early stopping and sweeps optimise
 optimized_metric: val/AP

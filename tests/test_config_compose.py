@@ -103,3 +103,15 @@ def test_hparams_search_and_launchers_compose(tmp_path):
     for launcher in ("joblib_local", "slurm"):
         cfg = compose_config([f"hydra/launcher={launcher}"], tmp_path)
         assert "launcher" in cfg.hydra.launcher._target_.lower()
+
+
+@pytest.mark.parametrize(("model", "entry"), [("ours_unsup", "train"), ("dbscan", "eval")])
+def test_ogc_metric_quirks_reach_the_segmentation_metric(model, entry, tmp_path):
+    flags = ("ogc_confidence_indexing", "ogc_pair_label_compression")
+    for value in (False, True):
+        cfg = compose_config(
+            [f"model={model}", *(f"metrics.{flag}={value}" for flag in flags)], tmp_path, entry
+        )
+        module = instantiate(cfg.model.module)
+        metrics = [m for m in module.modules() if type(m).__name__ == "SegmentationMetrics"]
+        assert metrics and all(getattr(m, f) is value for m in metrics for f in flags)

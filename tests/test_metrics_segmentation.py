@@ -14,6 +14,7 @@ from multibody.metrics.segmentation import (
     frame_miou_ri,
     frame_predictions,
     interpolated_precision,
+    ogc_absent_rows,
 )
 
 
@@ -76,9 +77,15 @@ def ref_ap(conf, tp, n_gt):
     return float(np.mean(vals))
 
 
-def ref_miou_ri(labels, mask, thresh):
+def ref_miou_ri(labels, mask, thresh, partner=None):
+    """OGC's ClusteringMetrics on one frame; with ``partner`` (the other frame's labels) the
+    labels are compressed jointly over the pair first, as OGC's loaders do."""
     hard = mask.argmax(1)
-    _, gt = np.unique(labels, return_inverse=True)
+    if partner is None:
+        _, gt = np.unique(labels, return_inverse=True)
+    else:
+        _, joint = np.unique(np.concatenate([labels, partner]), return_inverse=True)
+        gt = joint[: len(labels)]
     k = max(mask.shape[1], gt.max() + 1)
     g1, p1 = np.eye(k)[gt], np.eye(k)[hard]
     sizes = g1.sum(0)
@@ -258,6 +265,35 @@ def test_matches_slow_reference(thresh, quirk):
     assert out["PQ"] == pytest.approx(
         iou_arr[tp_arr].sum() / (n_tp + 0.5 * (len(tp_arr) - n_tp) + 0.5 * (total_gt - n_tp))
     )
+
+
+@pytest.mark.parametrize("thresh", [0, 5])
+def test_pair_label_compression_matches_ogc_rows(thresh):
+    """Objects missing from a frame but present in its partner: OGC's empty rows, exactly."""
+    rng = np.random.default_rng(3 + thresh)
+    masks, labels = random_frames(rng, b=6, n=64, s=5, n_obj=6)
+    partner = torch.as_tensor(rng.permutation(np.repeat(np.arange(1, 7), 11))[:64][None]
+                              ).expand(6, 64).clone()
+    labels[labels == 2] = 3  # object 2 vanishes from every frame (below the largest label)
+    labels[3][labels[3] == 6] = 5  # frame 3 also loses its largest label
+    absent = ogc_absent_rows(labels, partner)
+    assert absent.tolist() == [1, 1, 1, 1, 1, 1]  # frame 3: 6 is above its largest, 5
+    metric = SegmentationMetrics(thresh, ogc_pair_label_compression=True)
+    metric.update(masks, labels, partner_labels=partner)
+    plain = SegmentationMetrics(thresh)
+    plain.update(masks, labels)
+    miou, _ = frame_miou_ri(masks, labels, thresh, absent)
+    for f in range(6):
+        ref_m, _ = ref_miou_ri(labels[f].numpy(), masks[f].numpy(), thresh, partner[f].numpy())
+        assert miou[f].item() == pytest.approx(ref_m)
+    ours, ogc = plain.compute(), metric.compute()
+    if thresh == 0:
+        assert ogc["mIoU"] < ours["mIoU"]
+    else:  # an empty row is an ignored (too small) object
+        assert ogc["mIoU"] == pytest.approx(ours["mIoU"])
+    assert {k: ogc[k] for k in ogc if k != "mIoU"} == {k: ours[k] for k in ours if k != "mIoU"}
+    with pytest.raises(ValueError, match="partner_labels"):
+        metric.update(masks, labels)
 
 
 def test_quirk_differs_only_when_a_slot_is_dropped():

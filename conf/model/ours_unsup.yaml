@@ -28,3 +28,4 @@ module:
     min_lr: 1.0e-5
   flow_threshold: ${dataset.scale.flow_threshold}
   ignore_npoint_thresh: ${dataset.scale.ignore_npoint_thresh}
+  seg_metric_options: ${metrics}

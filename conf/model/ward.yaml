@@ -19,3 +19,4 @@ module:
   num_slots: ${dataset.scale.num_slots}
   flow_threshold: ${dataset.scale.flow_threshold}
   ignore_npoint_thresh: ${dataset.scale.ignore_npoint_thresh}
+  seg_metric_options: ${metrics}

@@ -11,7 +11,7 @@ i.e. the cold-start flow. At epoch end ``test/AP`` etc. are logged and kept in
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import lightning as L
@@ -32,6 +32,7 @@ class ClusteringModel(L.LightningModule):
         num_slots: int,
         flow_threshold: float = 0.01,
         ignore_npoint_thresh: int = 0,
+        seg_metric_options: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__()
         if num_slots < 1:
@@ -39,7 +40,8 @@ class ClusteringModel(L.LightningModule):
         self.baseline = baseline
         self.flow_source = flow_source
         self.num_slots = int(num_slots)
-        self.seg_metrics = SegmentationMetrics(ignore_npoint_thresh=ignore_npoint_thresh)
+        self.seg_metrics = SegmentationMetrics(ignore_npoint_thresh=ignore_npoint_thresh,
+                                               **(seg_metric_options or {}))
         self.flow_metrics = SceneFlowMetrics(threshold=flow_threshold)
         self.test_results: dict[str, float] = {}
 
@@ -57,7 +59,8 @@ class ClusteringModel(L.LightningModule):
             return
         flow = self.flow_source(batch, self.trainer.datamodule.dataset("test"))
         masks = self.segment_batch(batch["pc1"], flow)
-        self.seg_metrics.update(masks, batch["segm1"], list(batch["scene"]), batch["pair_index"])
+        self.seg_metrics.update(masks, batch["segm1"], list(batch["scene"]), batch["pair_index"],
+                                partner_labels=batch["segm2"])
         self.flow_metrics.update(flow.to(batch["flow"]), batch["flow"])
 
     def on_test_epoch_end(self) -> None:

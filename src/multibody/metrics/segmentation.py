@@ -27,9 +27,13 @@ uses the same code. Each piece below names the OGC function it mirrors:
 Deviations, all of which leave OGC's numbers unchanged on well-formed input:
 
 - OGC compresses labels to 0..G-1 jointly over both frames of a pair before
-  ``ClusteringMetrics``, so a label present only in the *other* frame becomes an empty GT row
-  with IoU 0 in this frame's mIoU (when the ignore threshold is 0). We compress per frame: a
-  GT object absent from the frame does not count.
+  ``ClusteringMetrics``, which keeps the rows 0..max of each frame, so a label present only in
+  the *other* frame and ranked below this frame's largest becomes an empty GT row with IoU 0
+  in this frame's mIoU (when the ignore threshold is 0; possible where an object can vanish
+  from a frame, as in OGC-DRSV). We compress per frame: a GT object absent from the frame does
+  not count. ``ogc_pair_label_compression=True`` (with the partner frame's labels passed to
+  ``update``) reproduces OGC's rows (:func:`ogc_absent_rows`).
+  Both ``ogc_*`` flags are set for a run by ``metrics.ogc_*`` in ``conf/{train,eval}.yaml``.
 - OGC's ``eval_segm`` computes the confidence of the k-th *kept* prediction over the points of
   the k-th *non-empty* slot; the two differ only when an earlier slot was dropped by the
   ignore rule. ``ogc_confidence_indexing=True`` reproduces that indexing bit for bit; the
@@ -141,13 +145,34 @@ def frame_predictions(
     return keep, pred_iou, matched & keep, confidence, kept_gt.sum(dim=1)
 
 
+def ogc_absent_rows(labels: torch.Tensor, partner_labels: torch.Tensor) -> torch.Tensor:
+    """Empty GT rows OGC's mIoU gives each frame (see the module docstring's deviations).
+
+    labels: (B, N), partner_labels: (B, N') the other frame of each pair. With the labels of
+    both frames compressed jointly and the rows 0..max of the frame kept, the empty rows are
+    the labels of the partner that the frame lacks and that rank below the frame's largest.
+    -> (B,) int64.
+    """
+    counts = []
+    for frame, partner in zip(labels, partner_labels, strict=True):  # two small label sets
+        present = torch.unique(frame)
+        absent = torch.unique(partner[~torch.isin(partner, present)])
+        counts.append(int((absent < present.max()).sum()))
+    return torch.tensor(counts, dtype=torch.int64, device=labels.device)
+
+
 def frame_miou_ri(
-    masks: torch.Tensor, labels: torch.Tensor, ignore_npoint_thresh: int = 0
+    masks: torch.Tensor,
+    labels: torch.Tensor,
+    ignore_npoint_thresh: int = 0,
+    absent_rows: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Per-frame Hungarian mIoU and ordered-pair Rand index (MultiBodySync ``ClusteringMetrics``).
 
-    masks: (B, N, S), labels: (B, N). Returns ``miou`` (B,) and ``ri`` (B,) float64, NaN for a
-    frame whose GT objects are all ignored.
+    masks: (B, N, S), labels: (B, N); ``absent_rows`` (B,): empty GT rows (IoU 0) that count
+    in each frame's mean when the ignore threshold is 0 (:func:`ogc_absent_rows`; None: none).
+    Returns ``miou`` (B,) and ``ri`` (B,) float64, NaN for a frame whose GT objects are all
+    ignored.
     """
     check_segmentation_inputs(masks, labels)
     inter, _ = contingency(masks, labels)
@@ -168,12 +193,18 @@ def frame_miou_ri(
     agree = n_valid**2 - same_gt - same_pred + 2 * same_both
     ri = torch.where(n_valid > 0, agree / n_valid.clamp_min(1) ** 2, torch.nan)
 
+    # an empty row matches a padding slot at IoU 0, so it only adds to the denominator; with a
+    # threshold it is an ignored (too small) object, as in OGC
+    empty = [0] * inter.shape[0]
+    if absent_rows is not None and ignore_npoint_thresh == 0:
+        empty = absent_rows.tolist()
     miou = torch.full((inter.shape[0],), torch.nan, dtype=torch.float64)
     for f in range(inter.shape[0]):  # Hungarian is per frame by nature
         rows = iou[f][kept_gt[f]].cpu().numpy()
         if rows.shape[0]:
             r, c = linear_sum_assignment(rows, maximize=True)
-            miou[f] = rows[r, c].sum() / rows.shape[0]  # unmatched GT (more GT than slots) = 0
+            # unmatched GT (more GT than slots) = 0
+            miou[f] = rows[r, c].sum() / (rows.shape[0] + empty[f])
     return miou, ri
 
 
@@ -244,13 +275,15 @@ def scene_average(values: np.ndarray, scenes: np.ndarray) -> float:
 class SegmentationMetrics(Metric):
     """AP, PQ, F1, Pre, Rec (pooled over the dataset), mIoU and RI (per scene) of soft masks.
 
-    ``update(masks (B, N, S), labels (B, N), scene_ids=None, frame_index=None)``, one frame per
-    batch element. ``scene_ids`` (list of B str) groups frames for the per-scene average of
-    mIoU and RI; without it every frame is its own scene. ``frame_index`` (B,) int, e.g. the
-    batch's ``pair_index``, orders frames when breaking confidence ties in the AP ranking (OGC
-    ranks earlier frames first); without it the order of ``update`` calls is used, which is
-    the dataset order in one process but not across DDP ranks, so pass it under DDP when
-    confidences can tie (hard masks from clustering baselines all have confidence 1).
+    ``update(masks (B, N, S), labels (B, N), scene_ids=None, frame_index=None,
+    partner_labels=None)``, one frame per batch element (``partner_labels``: the other frame's
+    labels, needed by ``ogc_pair_label_compression`` only). ``scene_ids`` (list of B str) groups
+    frames for the per-scene average of mIoU and RI; without it every frame is its own scene.
+    ``frame_index`` (B,) int, e.g. the batch's ``pair_index``, orders frames when breaking
+    confidence ties in the AP ranking (OGC ranks earlier frames first); without it the order of
+    ``update`` calls is used, which is the dataset order in one process but not across DDP
+    ranks, so pass it under DDP when confidences can tie (hard masks from clustering baselines
+    all have confidence 1).
 
     All states are per-prediction / per-frame tensors concatenated across ranks, so the result
     does not depend on batching or on the number of ranks.
@@ -261,12 +294,13 @@ class SegmentationMetrics(Metric):
     is_differentiable = False
 
     def __init__(self, ignore_npoint_thresh: int = 0, ogc_confidence_indexing: bool = False,
-                 **kwargs) -> None:
+                 ogc_pair_label_compression: bool = False, **kwargs) -> None:
         super().__init__(**kwargs)
         if ignore_npoint_thresh < 0:
             raise ValueError(f"ignore_npoint_thresh must be >= 0, got {ignore_npoint_thresh}")
         self.ignore_npoint_thresh = int(ignore_npoint_thresh)
         self.ogc_confidence_indexing = ogc_confidence_indexing
+        self.ogc_pair_label_compression = ogc_pair_label_compression
         for name in ("pred_conf", "pred_iou", "pred_tp", "pred_frame", "pred_slot",
                      "frame_n_gt", "frame_miou", "frame_ri", "frame_scene"):
             self.add_state(name, default=[], dist_reduce_fx="cat")
@@ -278,9 +312,18 @@ class SegmentationMetrics(Metric):
         labels: torch.Tensor,
         scene_ids: Sequence[str] | None = None,
         frame_index: torch.Tensor | None = None,
+        partner_labels: torch.Tensor | None = None,
     ) -> None:
         masks, labels = masks.detach(), labels.detach()
         check_segmentation_inputs(masks, labels)
+        absent_rows = None
+        if self.ogc_pair_label_compression:
+            if partner_labels is None or partner_labels.shape[0] != labels.shape[0]:
+                raise ValueError(
+                    "ogc_pair_label_compression needs partner_labels (B, N'): the labels of "
+                    "the other frame of each pair"
+                )
+            absent_rows = ogc_absent_rows(labels, partner_labels.detach())
         b, _, s = masks.shape
         if scene_ids is not None and len(scene_ids) != b:
             raise ValueError(
@@ -293,7 +336,7 @@ class SegmentationMetrics(Metric):
         keep, pred_iou, matched, conf, n_gt = frame_predictions(
             masks, labels, self.ignore_npoint_thresh, self.ogc_confidence_indexing
         )
-        miou, ri = frame_miou_ri(masks, labels, self.ignore_npoint_thresh)
+        miou, ri = frame_miou_ri(masks, labels, self.ignore_npoint_thresh, absent_rows)
         frame_of = frame_index.to(self.device).long().unsqueeze(1).expand(b, s)
         slot_of = torch.arange(s, device=self.device).unsqueeze(0).expand(b, s)
         for name, value in (("pred_conf", conf), ("pred_iou", pred_iou), ("pred_tp", matched),

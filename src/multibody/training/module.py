@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import lightning as L
@@ -39,6 +39,7 @@ class MultibodyModule(L.LightningModule):
         scheduler: Callable[..., torch.optim.lr_scheduler.LRScheduler] | None = None,
         flow_threshold: float = 0.01,
         ignore_npoint_thresh: int = 0,
+        seg_metric_options: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__()
         self.net = net
@@ -55,7 +56,8 @@ class MultibodyModule(L.LightningModule):
                 f"{split}_{kind}": metric
                 for split in ("val", "test")
                 for kind, metric in (
-                    ("seg", SegmentationMetrics(ignore_npoint_thresh=ignore_npoint_thresh)),
+                    ("seg", SegmentationMetrics(ignore_npoint_thresh=ignore_npoint_thresh,
+                                                **(seg_metric_options or {}))),
                     ("flow", SceneFlowMetrics(threshold=flow_threshold)),
                     ("motion", MotionMetrics()),
                 )
@@ -182,7 +184,8 @@ class MultibodyModule(L.LightningModule):
         out = self.net(batch["pc1"], batch["pc2"])
         if seg:
             self.metrics[f"{split}_seg"].update(
-                out["masks1"], batch["segm1"], list(batch["scene"]), frame_index=batch["pair_index"]
+                out["masks1"], batch["segm1"], list(batch["scene"]),
+                frame_index=batch["pair_index"], partner_labels=batch["segm2"],
             )
         if not motion:
             return
