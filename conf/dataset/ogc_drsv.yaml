@@ -12,8 +12,9 @@ datamodule:
   batch_size: 8
   eval_batch_size: 8
   num_workers: 0
-  # a frame with fewer distinct parts is a data error (docs/reliability.md)
-  min_parts: 2
+  # a frame with fewer distinct parts is a data error (docs/reliability.md); 1 here: one
+  # depth camera may see a single object of a room, and OGC evaluates such frames
+  min_parts: 1
   # pairs read at setup to catch bad files early: none | first | all
   validate: first
   seed: ${seed}
