@@ -487,10 +487,11 @@ class PairDataModule(L.LightningDataModule):
     def make_dataset(self, split: str, augmentation: Augmentation | None) -> PairDataset:
         if self.dataset_class is None:
             raise NotImplementedError(f"{type(self).__name__} sets no dataset_class")
-        kwargs = self.dataset_kwargs(split)
         if split == self.TEST_MOTION:
             split = "test"
             kwargs = {**self.dataset_kwargs(split), self.pairs_option: self.test_motion_pairs}
+        else:
+            kwargs = self.dataset_kwargs(split)
         return self.dataset_class(
             self.root, split=split, augmentation=augmentation, seed=self.seed, **kwargs
         )
