@@ -77,7 +77,8 @@ def test_model_configs_instantiate(name):
         {"seed": 3,
          "flow_source": {"_target_": "multibody.flow.NoisyGroundTruthFlow", "noise_std": 0.0},
          "dataset": {"scale": {"num_slots": 8, "flow_threshold": 0.01,
-                               "ignore_npoint_thresh": 0}}},
+                               "ignore_npoint_thresh": 0}},
+         "metrics": OmegaConf.load(CONF.parent / "eval.yaml").metrics},
     )
     model = instantiate(cfg.module)
     assert isinstance(model, ClusteringModel) and model.num_slots == 8
