@@ -29,8 +29,9 @@ ckpt_path: null
 # stated; both differ from it only on some inputs, multibody/metrics/segmentation.py):
 # ogc_confidence_indexing: a prediction's confidence read over another slot's points once the
 #   ignore rule dropped an earlier slot (ignore_npoint_thresh > 0: KITTI-SF);
-# ogc_pair_label_compression: an object absent from a frame but present in its partner counts
-#   as an empty GT row (IoU 0) in that frame's mIoU (threshold 0: e.g. OGC-DRSV).
+# ogc_pair_label_compression: an object absent from a frame but present in its partner, with a
+#   label below the frame's largest, counts as an empty GT row (IoU 0) in that frame's mIoU
+#   (threshold 0: e.g. OGC-DRSV).
 metrics:
   ogc_confidence_indexing: false
   ogc_pair_label_compression: false

@@ -23,6 +23,8 @@ from multibody.training.pipeline import build, prepare
 from tests.helpers import NO_LOGGER, RENDER, ROOT, TINY_OVERRIDES, compose_config, make_data
 
 ODD_PAIRS = 7
+#: the motion-pairs loader (the articulated config's test_motion_pairs) cut to an odd size too
+ODD_MOTION_PAIRS = 13
 EVAL_BATCH = 2
 # the render callback runs the network on rank 0 only: it must not stall rank 1
 DDP = [
@@ -84,6 +86,14 @@ def oracle_segmentation(loader: DataLoader) -> dict[str, float]:
     return metric.compute()
 
 
+def shorten_test_sets(datamodule, pairs: int) -> None:
+    """Keep the first ``pairs`` segmentation and ODD_MOTION_PAIRS motion test pairs (uneven
+    shares across 2 ranks for both loaders)."""
+    for split, count in (("test", pairs), ("test_motion", ODD_MOTION_PAIRS)):
+        dataset = datamodule.dataset(split)
+        dataset.pairs = dataset.pairs[:count]
+
+
 def evaluated_frames(trainer) -> int:
     """Frames the segmentation test loaders of all ranks hold (padding included); the second
     loader holds the motion pairs (the articulated config's test_motion_pairs)."""
@@ -109,8 +119,7 @@ def ddp_main(out: Path, data: Path) -> None:
     }
     ckpt = out / "out" / "checkpoints" / "last.ckpt"
     report["even"] = checkpoint_metrics(trainer, model, ckpt, datamodule=datamodule)
-    test_set = datamodule.dataset("test")
-    test_set.pairs = test_set.pairs[:ODD_PAIRS]
+    shorten_test_sets(datamodule, ODD_PAIRS)
     report["odd"] = checkpoint_metrics(trainer, model, ckpt, datamodule=datamodule)
     report["odd_frames"] = evaluated_frames(trainer)
     # uneven shares (4 + 3 frames): the cat-reduced states gather unequal lengths
@@ -143,8 +152,7 @@ def single_process_metrics(out: Path, data: Path, pairs: int | None) -> dict[str
     cfg = config(out.parent / "single", data, ["extras.print_config=false"])
     datamodule, model, trainer = build(cfg)
     if pairs is not None:
-        test_set = datamodule.dataset("test")
-        test_set.pairs = test_set.pairs[:pairs]
+        shorten_test_sets(datamodule, pairs)
     return checkpoint_metrics(
         trainer, model, out / "out" / "checkpoints" / "last.ckpt", datamodule=datamodule
     )

@@ -7,7 +7,7 @@ datamodule:
   flow_method: flowstep3d
   num_points: ${dataset.scale.num_points}
   # pairs on which flow and motion are scored at test: OGC's six adjacent pairs (its
-  # test_seg.py flow evaluation); segmentation keeps its pairs
+  # test_flow.py flow evaluation); segmentation keeps its pairs
   test_motion_pairs: [[0, 1], [1, 0], [1, 2], [2, 1], [2, 3], [3, 2]]
   # OGC's decentralize setting for this dataset (mean of both frames subtracted)
   decentralize: false

@@ -25,6 +25,10 @@ from multibody.metrics import SceneFlowMetrics, SegmentationMetrics
 class ClusteringModel(L.LightningModule):
     """Evaluates ``baseline`` on the test split; no trainable parameters."""
 
+    #: a baseline's flow is its input flow, scored on the pairs it segments: eval.py drops a
+    #: DataModule's test_motion_pairs loader for it
+    scores_motion_pairs = False
+
     def __init__(
         self,
         baseline: ClusteringBaseline,
@@ -53,9 +57,7 @@ class ClusteringModel(L.LightningModule):
         return torch.from_numpy(masks).to(pc1.device)
 
     def test_step(self, batch: dict[str, Any], batch_idx: int, dataloader_idx: int = 0) -> None:
-        if dataloader_idx > 0:
-            # the motion pairs (test_motion_pairs): a baseline's flow is its input flow, scored
-            # on the pairs it segments
+        if dataloader_idx > 0:  # the motion pairs' loader (see scores_motion_pairs)
             return
         flow = self.flow_source(batch, self.trainer.datamodule.dataset("test"))
         masks = self.segment_batch(batch["pc1"], flow)

@@ -275,6 +275,10 @@ class SapienDataModule(PairDataModule):
         super().__init__(root, subset=subset, **options)
         self.subset = subset
         self.test_subset = subset if test_subset is None else test_subset
+        self.layout_hint = (
+            f"{LAYOUT_HINT}; this config reads train/val from {subset!r} and test from "
+            f"{self.test_subset!r}"
+        )
         if self.generate is not None and self.test_subset != subset:
             raise ValueError(
                 f"SapienDataModule: generated data holds all splits in subset {subset!r}, "

@@ -219,7 +219,7 @@ class MultibodyModule(L.LightningModule):
     def test_step(self, batch: dict, batch_idx: int, dataloader_idx: int = 0) -> None:
         # with test_motion_pairs, loader 0 holds the segmentation pairs and loader 1 the pairs
         # on which flow and motion are scored (PairDataModule)
-        loaders = self.trainer.test_dataloaders
+        loaders = self._trainer.test_dataloaders if self._trainer is not None else None
         separate = isinstance(loaders, list | tuple) and len(loaders) > 1
         self._evaluate(batch, "test", seg=dataloader_idx == 0,
                        motion=not separate or dataloader_idx == 1)
