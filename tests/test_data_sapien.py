@@ -284,8 +284,8 @@ def test_sapien_protocol_trains_on_shapepart_and_tests_on_sapien(tmp_path):
     np.testing.assert_array_equal(
         dm.dataset("test")[0]["pc1"].numpy(), scenes["mbs-sapien", 5]["pc"][0]
     )
-    # scene 000001 exists only in mbs-shapepart: the test split must not read it from there
-    assert not (tmp_path / "mbs-sapien" / "data" / "000001.npz").exists()
+    assert dm.dataset("train").folder == dm.dataset("val").folder == tmp_path / "mbs-shapepart"
+    assert dm.dataset("test").folder == tmp_path / "mbs-sapien"
 
     (tmp_path / "mbs-shapepart" / "meta.json").unlink()
     (tmp_path / "mbs-shapepart" / "data").rename(tmp_path / "elsewhere")
