@@ -5,6 +5,7 @@ defaults:
   - dataset: articulated
   - model: ours_unsup
   - flow_source: precomputed
+  - postprocess: none
   - callbacks: none
   - logger: csv
   - trainer: cpu

@@ -4,6 +4,7 @@ defaults:
   - dataset: articulated
   - model: ours_unsup
   - flow_source: precomputed
+  - postprocess: none
   - callbacks: default
   - logger: csv
   - trainer: cpu

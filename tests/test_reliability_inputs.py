@@ -17,6 +17,7 @@ from hydra.errors import InstantiationException
 import multibody
 from multibody.data.common import DataFormatError
 from multibody.data.sapien import SapienDataModule
+from multibody.training.checkpoint_io import config_differences
 from multibody.training.pipeline import build, run_eval, run_train
 from tests.helpers import NO_LOGGER, TINY_OVERRIDES, compose_config
 
@@ -85,6 +86,19 @@ def test_checkpoint_of_another_network_config_is_refused_naming_the_keys(tiny_ru
     assert f"checkpoint {ckpt}" in str(err.value)
     assert "model.net.seg_head.embed_dim: checkpoint 64, current 32" in str(err.value)
     assert "motion_head" not in str(err.value)  # only the keys that differ
+
+
+def test_options_added_after_a_checkpoint_match_only_at_their_default():
+    head = {"_target_": "multibody.models.InvariantSegHead", "level_dims": [8], "num_slots": 4}
+    later = {**head, "context_layers": 0, "context_keys": 64}
+    assert config_differences(head, later, "seg_head") == []
+    assert config_differences(head, {**later, "context_layers": 1}, "seg_head") == [
+        "seg_head.context_layers: checkpoint <missing>, current 1"
+    ]
+    # a key the current config dropped, or one without a default, still differs
+    assert config_differences(later, head, "seg_head") != []
+    assert config_differences({"_target_": "nowhere.Thing"}, {"_target_": "nowhere.Thing",
+                                                              "x": 0}, "n") != []
 
 
 def train_config(data: Path, tmp_path: Path, *extra: str):

@@ -46,6 +46,9 @@ scale:
   ignore_npoint_thresh: 0
   smooth_knn: 8
   smooth_knn_radius: 0.1
+  # radius that connects a slot's points in postprocess=split_components (docs/findings.md,
+  # session 9: chosen on the generated articulated data's val split)
+  component_radius: 0.12
   smooth_knn_weight: 3.0
   smooth_ball: 16
   smooth_ball_radius: 0.2

@@ -38,6 +38,9 @@ scale:
   # OGC's config/seg/ogcdrsv/ogcdrsv_unsup.yaml smooth_loss_params
   smooth_knn: 8
   smooth_knn_radius: 0.02
+  # radius that connects a slot's points in postprocess=split_components: 1.2x
+  # smooth_knn_radius, as on the articulated data (not tuned on this dataset)
+  component_radius: 0.024
   smooth_knn_weight: 3.0
   smooth_ball: 16
   smooth_ball_radius: 0.04

@@ -41,6 +41,9 @@ scale:
   # OGC's config/seg/kittisf/kittisf_unsup.yaml smooth_loss_params
   smooth_knn: 32
   smooth_knn_radius: 1.0
+  # radius that connects a slot's points in postprocess=split_components: 1.2x
+  # smooth_knn_radius, as on the articulated data (not tuned on this dataset)
+  component_radius: 1.2
   smooth_knn_weight: 3.0
   smooth_ball: 64
   smooth_ball_radius: 2.0

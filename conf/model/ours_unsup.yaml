@@ -29,3 +29,5 @@ module:
   flow_threshold: ${dataset.scale.flow_threshold}
   ignore_npoint_thresh: ${dataset.scale.ignore_npoint_thresh}
   seg_metric_options: ${metrics}
+  # what the segmentation metrics score: the slots, or a post-process of them (conf/postprocess)
+  mask_postprocess: ${postprocess}

@@ -9,9 +9,11 @@ cannot load. This plugin writes next to the target and renames instead.
 
 from __future__ import annotations
 
+import inspect
 from typing import Any
 
 import torch
+from hydra.utils import get_object
 from lightning.fabric.plugins.io.torch_io import TorchCheckpointIO
 from lightning.fabric.utilities.types import _PATH
 
@@ -51,16 +53,33 @@ def restore_rng_state(state: dict[str, Any]) -> None:
         torch.cuda.set_rng_state_all(state["cuda"])
 
 
+def target_defaults(node: dict) -> dict[str, Any]:
+    """The keyword defaults of the callable a config node's ``_target_`` names ({} if none)."""
+    target = node.get("_target_")
+    if not isinstance(target, str):
+        return {}
+    try:
+        signature = inspect.signature(get_object(target))
+    except (ImportError, AttributeError, ValueError, TypeError):
+        return {}
+    return {name: p.default for name, p in signature.parameters.items()
+            if p.default is not inspect.Parameter.empty}  # fmt: skip
+
+
 def config_differences(saved: Any, current: Any, prefix: str) -> list[str]:
     """Readable differences between two resolved config nodes: ``"key: saved X, current Y"``.
 
     Nested dicts are compared key by key (a key present on one side only shows as missing);
-    anything else by equality.
+    anything else by equality. A key that the saved node lacks but whose current value is
+    the default of the node's ``_target_`` is no difference: an option added after the
+    checkpoint was written, left as the code it was written by behaved.
     """
     if isinstance(saved, dict) and isinstance(current, dict):
+        defaults = target_defaults(current)
         return [
             line
             for key in sorted(set(saved) | set(current), key=str)
+            if key in saved or key not in defaults or defaults[key] != current[key]
             for line in config_differences(
                 saved.get(key, MISSING), current.get(key, MISSING), f"{prefix}.{key}"
             )

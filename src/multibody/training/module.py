@@ -40,11 +40,16 @@ class MultibodyModule(L.LightningModule):
         flow_threshold: float = 0.01,
         ignore_npoint_thresh: int = 0,
         seg_metric_options: Mapping[str, Any] | None = None,
+        mask_postprocess: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
     ) -> None:
         super().__init__()
         self.net = net
         self.loss = loss
         self.optimizer_factory = optimizer
+        # (points (B, N, 3), masks (B, N, S)) -> masks (B, N, S') that the segmentation
+        # metrics score, e.g. multibody.geometry.split_disconnected_slots; motion and flow
+        # keep the network's S slots, which the motion head's (R, t) belong to
+        self.mask_postprocess = mask_postprocess
         self.scheduler_factory = scheduler
         self.flow_memory: FlowMemory | None = None
         # set by ConsensusReweighting.setup: maps (points, target, rot, trans) -> beta or None
@@ -183,8 +188,11 @@ class MultibodyModule(L.LightningModule):
     def _evaluate(self, batch: dict, split: str, seg: bool = True, motion: bool = True) -> None:
         out = self.net(batch["pc1"], batch["pc2"])
         if seg:
+            masks = out["masks1"]
+            if self.mask_postprocess is not None:
+                masks = self.mask_postprocess(batch["pc1"], masks)
             self.metrics[f"{split}_seg"].update(
-                out["masks1"], batch["segm1"], list(batch["scene"]),
+                masks, batch["segm1"], list(batch["scene"]),
                 frame_index=batch["pair_index"], partner_labels=batch["segm2"],
             )
         if not motion:
