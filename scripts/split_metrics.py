@@ -1,27 +1,67 @@
 """Diagnostic: segmentation metrics of a training run's checkpoint on any split (train
-included, which train.py never tests), and how many slots its hard masks use per frame
-against the ground-truth part count: the numbers behind docs/findings.md's "train AP" and
-"slots used".
+included, which train.py never tests), how many slots its hard masks use per frame against
+the ground-truth part count, and which parts it finds: the numbers behind
+docs/findings.md's "train AP", "slots used" and "parts found" (session 9).
 
     .venv/bin/python scripts/split_metrics.py RUN_DIR SPLIT [--which last|best]
-        [--max-pairs 96] [--root-dir .]
+        [--max-pairs 96] [--root-dir .] [--split-components RADIUS]
 
 RUN_DIR is a train.py output directory (its ``.hydra/config.yaml`` and ``checkpoints/``);
 ``--root-dir`` stands in for ``paths.root_dir``, which the saved config leaves to Hydra.
+With ``--split-components`` the masks go through ``split_disconnected_slots`` at that radius
+first (``postprocess=split_components``).
+
+Parts found, per category (generated articulated data) and for parts with and without a
+twin: a part is found when a predicted segment (argmax slot) overlaps it with IoU >= 0.5, as
+a true positive of the metrics; its twin is another part of the frame with a point count
+within a factor 1.43 and principal-axis spreads within 25 % (+0.005) of its own (two temples,
+two knobs, two doors).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+from collections import defaultdict
 from pathlib import Path
 
+import numpy as np
 import torch
-from hydra.utils import instantiate
-from omegaconf import OmegaConf
 from torch.utils.data import DataLoader, Subset
 
-from multibody.export import resolve_checkpoint
+from multibody.export import load_network, run_dataset
+from multibody.geometry import split_disconnected_slots
 from multibody.metrics import SegmentationMetrics
+
+
+def principal_spread(points: np.ndarray) -> np.ndarray:
+    """Sorted standard deviations (3,) of points (M, 3) along their principal axes."""
+    centred = points - points.mean(axis=0)
+    return np.sqrt(np.clip(np.linalg.eigvalsh(centred.T @ centred / len(points)), 0, None))
+
+
+def has_twin(points: np.ndarray, segm: np.ndarray, label: int) -> bool:
+    """Whether another part of the frame is about as large and shaped as part ``label``."""
+    mine, count = principal_spread(points[segm == label]), (segm == label).sum()
+    for other in np.unique(segm):
+        if other == label:
+            continue
+        ratio = (segm == other).sum() / count
+        spread = principal_spread(points[segm == other])
+        if 0.7 < ratio < 1.43 and np.all(np.abs(spread - mine) < 0.25 * mine + 0.005):
+            return True
+    return False
+
+
+def parts_found(points: np.ndarray, segm: np.ndarray, hard: np.ndarray) -> list[tuple[str, bool]]:
+    """(twin | single, found) of each ground-truth part of one frame."""
+    rows = []
+    for label in np.unique(segm):
+        part = segm == label
+        best = max((part & (hard == s)).sum() / (part | (hard == s)).sum()
+                   for s in np.unique(hard[part]))  # fmt: skip
+        rows.append(("twin" if has_twin(points, segm, label) else "single", best >= 0.5))
+    return rows
 
 
 def main() -> None:
@@ -32,36 +72,38 @@ def main() -> None:
     parser.add_argument("--which", default="last", choices=["last", "best"])
     parser.add_argument("--max-pairs", type=int, default=96)
     parser.add_argument("--root-dir", type=Path, default=Path("."))
+    parser.add_argument("--split-components", type=float, default=None, metavar="RADIUS")
     args = parser.parse_args()
 
-    cfg = OmegaConf.load(args.run_dir / ".hydra" / "config.yaml")
-    root = args.root_dir.resolve()
-    cfg.paths = {"root_dir": str(root), "data_dir": str(root / "data"),
-                 "log_dir": str(root / "logs"), "output_dir": str(args.run_dir)}
-    datamodule = instantiate(cfg.dataset.datamodule)
-    datamodule.prepare_data()
-    datamodule.setup("fit")
-    net = instantiate(cfg.model.net)
-    ckpt = torch.load(resolve_checkpoint(args.run_dir, args.which), map_location="cpu",
-                      weights_only=False)
-    net.load_state_dict({k[len("net."):]: v for k, v in ckpt["state_dict"].items()
-                         if k.startswith("net.")})
-    net.eval()
-    dataset = datamodule.dataset(args.split)
+    net, _ = load_network(args.run_dir, args.which)
+    dataset = run_dataset(args.run_dir, args.split, args.root_dir)
+    # the generated articulated data names each scene's category (multibody.data.articulated)
+    categories_file = Path(getattr(dataset, "folder", ".")) / "categories.json"
+    categories = json.loads(categories_file.read_text()) if categories_file.is_file() else {}
     subset = Subset(dataset, range(min(args.max_pairs, len(dataset))))
     metric, used, parts = SegmentationMetrics(), [], []
+    found: dict[tuple[str, str], list[bool]] = defaultdict(list)
     with torch.no_grad():
         for batch in DataLoader(subset, batch_size=8):
             masks = net(batch["pc1"], batch["pc2"])["masks1"]
+            if args.split_components is not None:
+                masks = split_disconnected_slots(batch["pc1"], masks, args.split_components)
             metric.update(masks, batch["segm1"], list(batch["scene"]),
                           frame_index=batch["pair_index"])
-            used += [len(torch.unique(m)) for m in masks.argmax(-1)]
+            hard = masks.argmax(-1)
+            used += [len(torch.unique(m)) for m in hard]
             parts += [len(torch.unique(s)) for s in batch["segm1"]]
+            for points, segm, pred, scene in zip(batch["pc1"].numpy(), batch["segm1"].numpy(),
+                                                 hard.numpy(), batch["scene"], strict=True):
+                for kind, hit in parts_found(points, segm, pred):
+                    found[(categories.get(scene, "all"), kind)].append(hit)
     results = {k: round(100 * float(v), 1) for k, v in metric.compute().items()
                if k in ("AP", "PQ", "mIoU", "RI")}
     print(f"{args.split} ({len(subset)} pairs, {args.which} checkpoint): {results}")
     print(f"slots used per frame {sum(used) / len(used):.2f}, "
           f"ground-truth parts {sum(parts) / len(parts):.2f}")
+    for (category, kind), hits in sorted(found.items()):
+        print(f"parts found: {category:16s} {kind:6s} {np.mean(hits):.2f} of {len(hits)}")
 
 
 if __name__ == "__main__":

@@ -157,6 +157,22 @@ def load_network(path: str | Path, which: str = "best") -> tuple[nn.Module, dict
     return net, config.get("dataset", {}).get("scale", {})
 
 
+def run_dataset(run_dir: str | Path, split: str, root_dir: str | Path = ".") -> Any:
+    """The ``split`` dataset of a ``train.py`` run, built from its ``.hydra/config.yaml``.
+
+    ``root_dir`` stands in for ``paths.root_dir``, which the saved config leaves to Hydra (the
+    data then lives under ``<root_dir>/data``). For diagnostics on any split (``scripts/``).
+    """
+    run_dir, root = Path(run_dir), Path(root_dir).resolve()
+    cfg = OmegaConf.load(run_dir / ".hydra" / "config.yaml")
+    cfg.paths = {"root_dir": str(root), "data_dir": str(root / "data"),
+                 "log_dir": str(root / "logs"), "output_dir": str(run_dir)}
+    datamodule = instantiate(cfg.dataset.datamodule)
+    datamodule.prepare_data()
+    datamodule.setup("fit" if split in ("train", "val") else "test")
+    return datamodule.dataset(split)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="python -m multibody.export", description="Export a trained network + its config."
