@@ -78,7 +78,8 @@ def test_model_configs_instantiate(name):
          "flow_source": {"_target_": "multibody.flow.NoisyGroundTruthFlow", "noise_std": 0.0},
          "dataset": {"scale": {"num_slots": 8, "flow_threshold": 0.01,
                                "ignore_npoint_thresh": 0}},
-         "metrics": OmegaConf.load(CONF.parent / "eval.yaml").metrics},
+         "metrics": OmegaConf.load(CONF.parent / "eval.yaml").metrics,
+         "postprocess": None},
     )
     model = instantiate(cfg.module)
     assert isinstance(model, ClusteringModel) and model.num_slots == 8

@@ -114,11 +114,13 @@ def test_bad_arguments_are_refused():
         split_disconnected_slots(points, torch.rand(1, 10, 4), 0.1, min_ratio=2.0)
 
 
-def test_postprocess_config_reaches_the_module(tmp_path):
-    points, masks, parts = twin_cloud()
-    module = instantiate(compose_config(["postprocess=split_components"], tmp_path).model.module)
+@pytest.mark.parametrize(("model", "entry"), [("ours_unsup", "train"), ("dbscan", "eval")])
+def test_postprocess_config_reaches_the_module(model, entry, tmp_path):
+    points, masks, _ = twin_cloud()
+    cfg = compose_config([f"model={model}", "postprocess=split_components"], tmp_path, entry)
+    module = instantiate(cfg.model.module)
     assert module.mask_postprocess is not None
     out = module.mask_postprocess(points, masks)
     assert out.shape[-1] == 4  # the dataset's component_radius (0.12) separates the twins
-    none = instantiate(compose_config([], tmp_path).model.module)
+    none = instantiate(compose_config([f"model={model}"], tmp_path, entry).model.module)
     assert none.mask_postprocess is None

@@ -26,3 +26,4 @@ module:
   flow_threshold: ${dataset.scale.flow_threshold}
   ignore_npoint_thresh: ${dataset.scale.ignore_npoint_thresh}
   seg_metric_options: ${metrics}
+  mask_postprocess: ${postprocess}

@@ -37,6 +37,7 @@ class ClusteringModel(L.LightningModule):
         flow_threshold: float = 0.01,
         ignore_npoint_thresh: int = 0,
         seg_metric_options: Mapping[str, Any] | None = None,
+        mask_postprocess: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
     ) -> None:
         super().__init__()
         if num_slots < 1:
@@ -44,6 +45,8 @@ class ClusteringModel(L.LightningModule):
         self.baseline = baseline
         self.flow_source = flow_source
         self.num_slots = int(num_slots)
+        # as MultibodyModule's: (points, masks) -> the masks the segmentation metrics score
+        self.mask_postprocess = mask_postprocess
         self.seg_metrics = SegmentationMetrics(ignore_npoint_thresh=ignore_npoint_thresh,
                                                **(seg_metric_options or {}))
         self.flow_metrics = SceneFlowMetrics(threshold=flow_threshold)
@@ -61,6 +64,8 @@ class ClusteringModel(L.LightningModule):
             return
         flow = self.flow_source(batch, self.trainer.datamodule.dataset("test"))
         masks = self.segment_batch(batch["pc1"], flow)
+        if self.mask_postprocess is not None:
+            masks = self.mask_postprocess(batch["pc1"].to(masks), masks)
         self.seg_metrics.update(masks, batch["segm1"], list(batch["scene"]), batch["pair_index"],
                                 partner_labels=batch["segm2"])
         self.flow_metrics.update(flow.to(batch["flow"]), batch["flow"])
