@@ -90,10 +90,10 @@ def test_checkpoint_of_another_network_config_is_refused_naming_the_keys(tiny_ru
 
 def test_options_added_after_a_checkpoint_match_only_at_their_default():
     head = {"_target_": "multibody.models.InvariantSegHead", "level_dims": [8], "num_slots": 4}
-    later = {**head, "context_layers": 0, "context_keys": 64}
+    later = {**head, "dropout": 0.0, "temperature": 0.05}  # InvariantSegHead's defaults
     assert config_differences(head, later, "seg_head") == []
-    assert config_differences(head, {**later, "context_layers": 1}, "seg_head") == [
-        "seg_head.context_layers: checkpoint <missing>, current 1"
+    assert config_differences(head, {**later, "dropout": 0.1}, "seg_head") == [
+        "seg_head.dropout: checkpoint <missing>, current 0.1"
     ]
     # a key the current config dropped, or one without a default, still differs
     assert config_differences(later, head, "seg_head") != []
