@@ -34,13 +34,11 @@ def radius_connected_components(
     adjacent = (pairwise_sq_dist(points, points) < radius * radius) & (
         labels[:, :, None] == labels[:, None, :]
     )  # (B, N, N), reflexive
-    index = torch.arange(n, device=points.device).expand(points.shape[0], n)
-    big = torch.full_like(index, n)
-    comp = index.clone()
+    comp = torch.arange(n, device=points.device).expand(points.shape[0], n).clone()
     # Min-label propagation, then pointer jumping (comp <- comp[comp]) to shortcut long
     # chains; converges in O(log N)-ish rounds on surface samples, at most N in any case.
     for _ in range(n):
-        neighbour_min = torch.where(adjacent, comp[:, None, :], big[:, None, :]).amin(dim=-1)
+        neighbour_min = torch.where(adjacent, comp[:, None, :], n).amin(dim=-1)
         new = torch.minimum(comp, neighbour_min)
         new = new.gather(1, new)
         if torch.equal(new, comp):

@@ -46,11 +46,11 @@ class MultibodyModule(L.LightningModule):
         self.net = net
         self.loss = loss
         self.optimizer_factory = optimizer
+        self.scheduler_factory = scheduler
         # (points (B, N, 3), masks (B, N, S)) -> masks (B, N, S') that the segmentation
         # metrics score, e.g. multibody.geometry.split_disconnected_slots; motion and flow
         # keep the network's S slots, which the motion head's (R, t) belong to
         self.mask_postprocess = mask_postprocess
-        self.scheduler_factory = scheduler
         self.flow_memory: FlowMemory | None = None
         # set by ConsensusReweighting.setup: maps (points, target, rot, trans) -> beta or None
         self.consensus: Any = None
