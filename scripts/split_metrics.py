@@ -40,8 +40,8 @@ def principal_spread(points: np.ndarray) -> np.ndarray:
     return np.sqrt(np.clip(np.linalg.eigvalsh(centred.T @ centred / len(points)), 0, None))
 
 
-def has_twin(points: np.ndarray, segm: np.ndarray, label: int) -> bool:
-    """Whether another part of the frame is about as large and shaped as part ``label``."""
+def twin_of(points: np.ndarray, segm: np.ndarray, label: int) -> int | None:
+    """Another part of the frame about as large and shaped as part ``label``, if any."""
     mine, count = principal_spread(points[segm == label]), (segm == label).sum()
     for other in np.unique(segm):
         if other == label:
@@ -49,8 +49,8 @@ def has_twin(points: np.ndarray, segm: np.ndarray, label: int) -> bool:
         ratio = (segm == other).sum() / count
         spread = principal_spread(points[segm == other])
         if 0.7 < ratio < 1.43 and np.all(np.abs(spread - mine) < 0.25 * mine + 0.005):
-            return True
-    return False
+            return int(other)
+    return None
 
 
 def parts_found(points: np.ndarray, segm: np.ndarray, hard: np.ndarray) -> list[tuple[str, bool]]:
@@ -60,7 +60,8 @@ def parts_found(points: np.ndarray, segm: np.ndarray, hard: np.ndarray) -> list[
         part = segm == label
         best = max((part & (hard == s)).sum() / (part | (hard == s)).sum()
                    for s in np.unique(hard[part]))  # fmt: skip
-        rows.append(("twin" if has_twin(points, segm, label) else "single", best >= 0.5))
+        twin = twin_of(points, segm, label) is not None
+        rows.append(("twin" if twin else "single", best >= 0.5))
     return rows
 
 

@@ -1,0 +1,137 @@
+"""Diagnostic: how much of a SAPIEN-layout split any motion-based segmentation can find.
+
+A part whose ground-truth motion is, in every ordered frame pair of its scene, as well
+explained by another part's motion (a turntable or a knob spinning about its own axis of
+symmetry, a part that never moves relative to its neighbour) looks rigidly attached to that
+part in every flow field, so no method trained or segmenting by motion can tell them apart.
+This script merges each such part into the part whose motion explains it, scores the merged
+ground truth as a prediction (one segment per merged group, confidence 1) with the protocol's
+metrics, and prints that ceiling per category (docs/findings.md, session 10).
+
+    .venv/bin/python scripts/motion_ceiling.py DATA_ROOT [--subset mbs-sapien] [--split test]
+        [--delta 0.02] [--twins]
+
+"Explained": after moving part j's points of frame a by part i's motion, their mean distance
+to part j's points observed in frame b exceeds the distance after j's own motion by at most
+``--delta`` (scene units; the protocol's flow threshold is 0.01). Frames resample the surface,
+so j's own motion does not bring the distance to zero either. With ``--twins`` the parts with
+a twin in their frame (``split_metrics.twin_of``) are merged with it as well, the ceiling of a
+per-point invariant head on exactly symmetric twins (session 9).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import defaultdict
+from itertools import permutations
+from pathlib import Path
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+from split_metrics import twin_of
+
+from multibody.data.sapien import SapienDataset, part_flow
+from multibody.metrics import SegmentationMetrics
+
+
+def moved_by(points: np.ndarray, part: int, scene: dict, a: int, b: int) -> np.ndarray:
+    """points (M, 3) of frame ``a`` moved to frame ``b`` by part ``part``'s motion."""
+    labels = np.full(len(points), part)
+    return points + part_flow(points, labels, scene["cam"][a], scene["cam"][b],
+                              scene["poses"][a], scene["poses"][b])  # fmt: skip
+
+
+def explained_by(scene: dict, delta: float) -> dict[int, int]:
+    """part j -> the part i whose motion explains j's points in every pair where both appear."""
+    pc, segm = scene["pc"].astype(np.float64), scene["segm"]
+    parts = sorted(set(np.unique(segm).tolist()))
+    frames = range(len(pc))
+    result = {}
+    for j in parts:
+        for i in parts:
+            if i == j:
+                continue
+            seen, explained = False, True
+            for a, b in permutations(frames, 2):
+                src, dst = pc[a][segm[a] == j], pc[b][segm[b] == j]
+                if len(src) == 0 or len(dst) == 0 or not (segm[a] == i).any():
+                    continue
+                tree = cKDTree(dst)
+                own = tree.query(moved_by(src, j, scene, a, b))[0].mean()
+                other = tree.query(moved_by(src, i, scene, a, b))[0].mean()
+                seen = True
+                if other > own + delta:
+                    explained = False
+                    break
+            if seen and explained:
+                result[j] = i
+                break
+    return result
+
+
+def merged_labels(segm: np.ndarray, explained: dict[int, int]) -> np.ndarray:
+    """segm (F, N) with each group of parts joined by ``explained`` given its lowest label."""
+    group = {label: label for label in np.unique(segm).tolist()}
+
+    def root(label: int) -> int:
+        while group.setdefault(label, label) != label:
+            label = group[label]
+        return label
+
+    for j, i in explained.items():
+        a, b = root(j), root(i)
+        group[max(a, b)] = min(a, b)
+    return np.vectorize(root)(segm)
+
+
+def one_hot(labels: np.ndarray) -> torch.Tensor:
+    """labels (N,) -> masks (1, N, S), one slot per distinct label."""
+    _, index = np.unique(labels, return_inverse=True)
+    return torch.nn.functional.one_hot(torch.from_numpy(index)).double().unsqueeze(0)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("root", type=Path)
+    parser.add_argument("--subset", default="mbs-sapien")
+    parser.add_argument("--split", default="test", choices=["train", "val", "test"])
+    parser.add_argument("--delta", type=float, default=0.02)
+    parser.add_argument("--twins", action="store_true")
+    args = parser.parse_args()
+
+    dataset = SapienDataset(args.root, args.subset, args.split)
+    categories_file = dataset.folder / "categories.json"
+    categories = json.loads(categories_file.read_text()) if categories_file.is_file() else {}
+    metrics: dict[str, SegmentationMetrics] = defaultdict(SegmentationMetrics)
+    merged_parts: dict[str, list[int]] = defaultdict(lambda: [0, 0])
+    cached: tuple[str, dict, dict[int, int]] | None = None
+    for key in dataset.pairs:  # each scene's source frames, as the split's test pairs
+        if cached is None or cached[0] != key.scene:
+            scene = dataset.load_scene(key.scene)
+            cached = (key.scene, scene, explained_by(scene, args.delta))
+        _, scene, parent = cached
+        labels = merged_labels(scene["segm"][key.k], parent)
+        if args.twins:
+            points = scene["pc"][key.k]
+            for label in np.unique(labels):
+                twin = twin_of(points, labels, label) if (labels == label).any() else None
+                if twin is not None:
+                    labels[labels == twin] = label
+        category = categories.get(key.scene, "all")
+        gt = torch.from_numpy(scene["segm"][key.k]).unsqueeze(0)
+        for name in (category, "all"):
+            metrics[name].update(one_hot(labels), gt, [key.scene])
+            merged_parts[name][0] += len(np.unique(gt)) - len(np.unique(labels))
+            merged_parts[name][1] += len(np.unique(gt))
+    for name, metric in sorted(metrics.items()):
+        values = {k: round(100 * float(v), 1) for k, v in metric.compute().items()
+                  if k in ("AP", "PQ", "F1", "mIoU", "RI")}
+        lost, total = merged_parts[name]
+        print(f"{args.split} {name:16s} ceiling {values}  parts merged {lost} of {total}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,75 @@
+"""scripts/motion_ceiling.py: which parts no motion-based method can separate."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+
+
+def load_script():
+    sys.path.insert(0, str(SCRIPTS))  # it imports split_metrics beside it
+    try:
+        path = SCRIPTS / "motion_ceiling.py"
+        spec = importlib.util.spec_from_file_location("motion_ceiling", path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(SCRIPTS))
+    return module
+
+
+def rotation_y(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def pose(rotation: np.ndarray, pivot: np.ndarray) -> np.ndarray:
+    """A rotation about ``pivot`` as a (4, 4) pose."""
+    out = np.eye(4)
+    out[:3, :3], out[:3, 3] = rotation, pivot - rotation @ pivot
+    return out
+
+
+def spinning_disk_scene(rng: np.random.Generator, frames: int = 4, n: int = 150) -> dict:
+    """Part 1 a static slab, part 2 a disk spinning about its own axis (y), part 3 a door
+    swinging about its hinge; every frame samples each surface afresh, as a camera would."""
+    def slab():  # long in x, so that turning it about y moves it
+        return np.c_[rng.uniform(-0.5, 0.5, n), np.full(n, -0.1), rng.uniform(-0.1, 0.1, n)]
+
+    def disk():
+        r, t = 0.3 * np.sqrt(rng.uniform(0, 1, n)), rng.uniform(0, 2 * np.pi, n)
+        return np.c_[r * np.cos(t), np.zeros(n), r * np.sin(t)]
+
+    def door():
+        return np.c_[np.full(n, 0.5), rng.uniform(0, 0.6, n), rng.uniform(-0.5, 0.5, n)]
+
+    hinge = np.array([0.5, 0.0, 0.5])
+    pc, segm, poses = [], [], []
+    for f in range(frames):
+        spin, swing = pose(rotation_y(0.7 * f), np.zeros(3)), pose(rotation_y(0.3 * f), hinge)
+        parts = [slab(), disk(), door()]
+        moved = [parts[0], parts[1] @ spin[:3, :3].T, parts[2] @ swing[:3, :3].T + swing[:3, 3]]
+        pc.append(np.concatenate(moved))
+        segm.append(np.repeat([1, 2, 3], n))
+        poses.append(np.stack([np.eye(4), spin, swing]))
+    return {"pc": np.stack(pc), "segm": np.stack(segm),
+            "cam": np.repeat(np.eye(4)[None], frames, 0), "poses": np.stack(poses)}  # fmt: skip
+
+
+def test_a_part_spinning_about_its_symmetry_axis_is_explained_by_its_neighbour():
+    ceiling = load_script()
+    scene = spinning_disk_scene(np.random.default_rng(0))
+    assert ceiling.explained_by(scene, delta=0.02) == {2: 1}
+
+
+def test_merged_labels_join_chains_and_mutual_pairs():
+    ceiling = load_script()
+    segm = np.array([[1, 2, 3, 4], [4, 3, 2, 1]])
+    assert ceiling.merged_labels(segm, {3: 2, 2: 1}).tolist() == [[1, 1, 1, 4], [4, 1, 1, 1]]
+    assert ceiling.merged_labels(segm, {1: 4, 4: 1}).tolist() == [[1, 2, 3, 1], [1, 3, 2, 1]]
+    assert ceiling.merged_labels(segm, {}).tolist() == segm.tolist()
