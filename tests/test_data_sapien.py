@@ -246,6 +246,7 @@ def test_dataset_config_instantiates(name, fixture_root, tmp_path):
         "smooth_ball_radius": 0.2,
         "smooth_ball_weight": 1.0,
         "component_radius": 0.12,
+        "min_segment_points": 20,
     }
     dm = instantiate(cfg.dataset.datamodule)
     assert isinstance(dm, SapienDataModule) and dm.batch_size == 8 and dm.seed == 3
