@@ -44,30 +44,26 @@ def moved_by(points: np.ndarray, part: int, scene: dict, a: int, b: int) -> np.n
 
 
 def explained_by(scene: dict, delta: float) -> dict[int, int]:
-    """part j -> the part i whose motion explains j's points in every pair where both appear."""
+    """part j -> the part i whose motion best explains j's points, if one does within
+    ``delta`` in every ordered pair (a, b) in which j appears in both frames and i in frame a."""
     pc, segm = scene["pc"].astype(np.float64), scene["segm"]
-    parts = sorted(set(np.unique(segm).tolist()))
-    frames = range(len(pc))
+    parts = np.unique(segm).tolist()
     result = {}
     for j in parts:
-        for i in parts:
-            if i == j:
+        worst: dict[int, float] = {}  # i -> the largest excess distance over the pairs
+        for a, b in permutations(range(len(pc)), 2):
+            src, dst = pc[a][segm[a] == j], pc[b][segm[b] == j]
+            if len(src) == 0 or len(dst) == 0:
                 continue
-            seen, explained = False, True
-            for a, b in permutations(frames, 2):
-                src, dst = pc[a][segm[a] == j], pc[b][segm[b] == j]
-                if len(src) == 0 or len(dst) == 0 or not (segm[a] == i).any():
-                    continue
-                tree = cKDTree(dst)
-                own = tree.query(moved_by(src, j, scene, a, b))[0].mean()
-                other = tree.query(moved_by(src, i, scene, a, b))[0].mean()
-                seen = True
-                if other > own + delta:
-                    explained = False
-                    break
-            if seen and explained:
-                result[j] = i
-                break
+            tree = cKDTree(dst)
+            own = tree.query(moved_by(src, j, scene, a, b))[0].mean()
+            for i in parts:
+                if i != j and (segm[a] == i).any():
+                    other = tree.query(moved_by(src, i, scene, a, b))[0].mean()
+                    worst[i] = max(worst.get(i, -np.inf), other - own)
+        best = min(worst, key=worst.__getitem__, default=None)
+        if best is not None and worst[best] <= delta:
+            result[j] = best
     return result
 
 
@@ -107,25 +103,24 @@ def main() -> None:
     categories = json.loads(categories_file.read_text()) if categories_file.is_file() else {}
     metrics: dict[str, SegmentationMetrics] = defaultdict(SegmentationMetrics)
     merged_parts: dict[str, list[int]] = defaultdict(lambda: [0, 0])
-    cached: tuple[str, dict, dict[int, int]] | None = None
-    for key in dataset.pairs:  # each scene's source frames, as the split's test pairs
-        if cached is None or cached[0] != key.scene:
-            scene = dataset.load_scene(key.scene)
-            cached = (key.scene, scene, explained_by(scene, args.delta))
-        _, scene, parent = cached
-        labels = merged_labels(scene["segm"][key.k], parent)
-        if args.twins:
-            points = scene["pc"][key.k]
-            for label in np.unique(labels):
-                twin = twin_of(points, labels, label) if (labels == label).any() else None
+    scenes = list(dict.fromkeys(key.scene for key in dataset.pairs))
+    for scene_id in scenes:  # every frame of every scene once (the test pairs' sources)
+        scene = dataset.load_scene(scene_id)
+        parent = explained_by(scene, args.delta)
+        category = categories.get(scene_id, "all")
+        for frame, segm in enumerate(scene["segm"]):
+            labels = merged_labels(segm, parent)
+            for label in np.unique(labels) if args.twins else []:
+                if not (labels == label).any():  # already merged into its twin
+                    continue
+                twin = twin_of(scene["pc"][frame], labels, label)
                 if twin is not None:
                     labels[labels == twin] = label
-        category = categories.get(key.scene, "all")
-        gt = torch.from_numpy(scene["segm"][key.k]).unsqueeze(0)
-        for name in (category, "all"):
-            metrics[name].update(one_hot(labels), gt, [key.scene])
-            merged_parts[name][0] += len(np.unique(gt)) - len(np.unique(labels))
-            merged_parts[name][1] += len(np.unique(gt))
+            gt = torch.from_numpy(segm).unsqueeze(0)
+            for name in dict.fromkeys((category, "all")):
+                metrics[name].update(one_hot(labels), gt, [scene_id])
+                merged_parts[name][0] += len(np.unique(gt)) - len(np.unique(labels))
+                merged_parts[name][1] += len(np.unique(gt))
     for name, metric in sorted(metrics.items()):
         values = {k: round(100 * float(v), 1) for k, v in metric.compute().items()
                   if k in ("AP", "PQ", "F1", "mIoU", "RI")}

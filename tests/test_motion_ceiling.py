@@ -73,3 +73,5 @@ def test_merged_labels_join_chains_and_mutual_pairs():
     assert ceiling.merged_labels(segm, {3: 2, 2: 1}).tolist() == [[1, 1, 1, 4], [4, 1, 1, 1]]
     assert ceiling.merged_labels(segm, {1: 4, 4: 1}).tolist() == [[1, 2, 3, 1], [1, 3, 2, 1]]
     assert ceiling.merged_labels(segm, {}).tolist() == segm.tolist()
+    # unions join roots, not labels: 3 joins 4's group, whose root is 2
+    assert ceiling.merged_labels(np.array([[2, 3, 4]]), {4: 2, 3: 4}).tolist() == [[2, 2, 2]]

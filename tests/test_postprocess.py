@@ -1,30 +1,28 @@
-"""Clean-ups of the soft slot masks before scoring: small slots absorbed by the others."""
+"""Clean-ups of the soft slot masks before scoring: the masks restricted to the large slots."""
 
 import pytest
 import torch
 from hydra.utils import instantiate
 
 from multibody.metrics import SegmentationMetrics
-from multibody.models import absorb_small_slots
+from multibody.models import restrict_to_large_slots
 from tests.helpers import compose_config
 
 
-def reference_absorb(points: torch.Tensor, masks: torch.Tensor, min_points: int) -> torch.Tensor:
+def reference_restrict(points: torch.Tensor, masks: torch.Tensor, min_points: int) -> torch.Tensor:
     """One cloud, one point at a time."""
     labels = masks.argmax(-1)
     counts = [int((labels == s).sum()) for s in range(masks.shape[-1])]
-    keep = torch.tensor([c >= min_points or c == max(counts) for c in counts])
+    large = torch.tensor([c >= min_points or c == max(counts) for c in counts])
     out = masks.clone()
     for i in range(len(points)):
-        row = masks[i] * keep
+        row = masks[i] * large
         if row.sum() > 0:
             out[i] = row / row.sum()
-    for i in range(len(points)):
-        if (masks[i] * keep).sum() > 0:
-            continue
-        stays = [j for j in range(len(points)) if keep[labels[j]] and (masks[j] * keep).sum() > 0]
-        nearest = min(stays, key=lambda j: float((points[i] - points[j]).norm()))
-        out[i] = out[nearest]
+        else:
+            staying = [j for j in range(len(points)) if large[labels[j]]]
+            nearest = min(staying, key=lambda j: float((points[i] - points[j]).norm()))
+            out[i] = masks[nearest] * large / (masks[nearest] * large).sum()
     return out
 
 
@@ -45,40 +43,58 @@ def two_parts_and_a_sliver(soft: bool) -> tuple[torch.Tensor, torch.Tensor, torc
 
 
 @pytest.mark.parametrize("soft", [True, False])
-def test_absorb_matches_the_point_by_point_reference(soft):
+def test_restrict_matches_the_point_by_point_reference(soft):
     points, masks, _ = two_parts_and_a_sliver(soft)
-    out = absorb_small_slots(points[None], masks[None], min_points=5)
-    torch.testing.assert_close(out[0], reference_absorb(points, masks, 5))
+    out = restrict_to_large_slots(points[None], masks[None], min_points=5)
+    torch.testing.assert_close(out[0], reference_restrict(points, masks, 5))
     assert set(out[0].argmax(-1)[76:].tolist()) == {1}, "the sliver joins part 2's slot"
     torch.testing.assert_close(out.sum(-1), torch.ones(1, 80))
-    torch.testing.assert_close(absorb_small_slots(points[None], masks[None], 4), masks[None])
+    torch.testing.assert_close(restrict_to_large_slots(points[None], masks[None], 4), masks[None])
 
 
-def test_absorbing_the_sliver_raises_ap():
+def test_clouds_of_a_batch_are_restricted_each_on_its_own():
+    soft_points, soft, _ = two_parts_and_a_sliver(soft=True)
+    hard_points, hard, _ = two_parts_and_a_sliver(soft=False)
+    clean = torch.softmax(torch.randn(80, 3, generator=torch.Generator().manual_seed(1)), -1)
+    half = torch.arange(80) >= 40
+    clean[:, 0] += 2.0 * ~half  # two big slots, and a third one that wins no point
+    clean[:, 1] += 2.0 * half
+    clean = clean / clean.sum(-1, keepdim=True)
+    points = torch.stack([soft_points, hard_points, soft_points])
+    masks = torch.stack([soft, hard, clean])
+    out = restrict_to_large_slots(points, masks, min_points=5)
+    for b in range(3):
+        torch.testing.assert_close(out[b], reference_restrict(points[b], masks[b], 5))
+    # the slot that wins no point loses its mass; no point changes its slot
+    assert torch.all(out[2, :, 2] == 0) and torch.equal(out[2].argmax(-1), clean.argmax(-1))
+    assert torch.all(out[2, :, :2] > clean[:, :2])
+
+
+def test_restricting_away_the_sliver_raises_ap():
     points, masks, gt = two_parts_and_a_sliver(soft=True)
     before, after = SegmentationMetrics(), SegmentationMetrics()
     before.update(masks[None], gt[None], ["a"])
-    after.update(absorb_small_slots(points[None], masks[None], 5), gt[None], ["a"])
+    after.update(restrict_to_large_slots(points[None], masks[None], 5), gt[None], ["a"])
     assert float(after.compute()["AP"]) > float(before.compute()["AP"])
 
 
 def test_the_largest_slot_always_stays():
     masks = torch.nn.functional.one_hot(torch.tensor([[0, 0, 1]]), 2).float()
-    out = absorb_small_slots(torch.rand(1, 3, 3), masks, min_points=10)
+    out = restrict_to_large_slots(torch.rand(1, 3, 3), masks, min_points=10)
     assert out[0].argmax(-1).tolist() == [0, 0, 0]
 
 
 def test_bad_arguments_are_refused():
     with pytest.raises(ValueError, match="masks must be"):
-        absorb_small_slots(torch.rand(1, 10, 3), torch.rand(1, 9, 4), 5)
+        restrict_to_large_slots(torch.rand(1, 10, 3), torch.rand(1, 9, 4), 5)
     with pytest.raises(ValueError, match="min_points"):
-        absorb_small_slots(torch.rand(1, 10, 3), torch.rand(1, 10, 4), 0)
+        restrict_to_large_slots(torch.rand(1, 10, 3), torch.rand(1, 10, 4), 0)
 
 
 @pytest.mark.parametrize(("model", "entry"), [("ours_unsup", "train"), ("dbscan", "eval")])
-def test_absorb_config_reaches_the_module(model, entry, tmp_path):
+def test_large_slots_config_reaches_the_module(model, entry, tmp_path):
     points, masks, _ = two_parts_and_a_sliver(soft=True)
-    cfg = compose_config([f"model={model}", "postprocess=absorb_small"], tmp_path, entry)
+    cfg = compose_config([f"model={model}", "postprocess=large_slots"], tmp_path, entry)
     module = instantiate(cfg.model.module)
     out = module.mask_postprocess(points[None], masks[None])
     assert cfg.postprocess.min_points == 20  # the articulated data's min_segment_points

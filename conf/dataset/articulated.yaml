@@ -49,7 +49,7 @@ scale:
   # radius that connects a slot's points in postprocess=split_components (docs/findings.md,
   # session 9: chosen on the generated articulated data's val split)
   component_radius: 0.12
-  # slots with fewer points go to other slots in postprocess=absorb_small:
+  # slots with fewer points go to other slots in postprocess=large_slots:
   # chosen on the generated articulated data's val split (docs/findings.md, session 10)
   min_segment_points: 20
   smooth_knn_weight: 3.0

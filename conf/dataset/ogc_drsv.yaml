@@ -41,7 +41,7 @@ scale:
   # radius that connects a slot's points in postprocess=split_components: 1.2x
   # smooth_knn_radius, as on the articulated data (not tuned on this dataset)
   component_radius: 0.024
-  # slots with fewer points go to other slots in postprocess=absorb_small:
+  # slots with fewer points go to other slots in postprocess=large_slots:
   # the articulated data's 4 % of the points, untuned
   min_segment_points: 80
   smooth_knn_weight: 3.0

@@ -4,7 +4,7 @@ from multibody.models.common import BackboneOutput
 from multibody.models.epn import EPNBackbone, PointConvBackbone
 from multibody.models.motion_head import EquivariantMotionHead
 from multibody.models.net import MultibodyNet
-from multibody.models.postprocess import absorb_small_slots
+from multibody.models.postprocess import restrict_to_large_slots
 from multibody.models.seg_head import InvariantSegHead
 
 __all__ = [
@@ -14,5 +14,5 @@ __all__ = [
     "InvariantSegHead",
     "MultibodyNet",
     "PointConvBackbone",
-    "absorb_small_slots",
+    "restrict_to_large_slots",
 ]
