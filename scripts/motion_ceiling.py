@@ -4,7 +4,7 @@ A part whose ground-truth motion is, in every ordered frame pair of its scene, a
 explained by another part's motion (a turntable or a knob spinning about its own axis of
 symmetry, a part that never moves relative to its neighbour) looks rigidly attached to that
 part in every flow field, so no method trained or segmenting by motion can tell them apart.
-This script merges each such part into the part whose motion explains it, scores the merged
+This script merges each such part with the part whose motion best explains it, scores the merged
 ground truth as a prediction (one segment per merged group, confidence 1) with the protocol's
 metrics, and prints that ceiling per category (docs/findings.md, session 10).
 
@@ -45,7 +45,11 @@ def moved_by(points: np.ndarray, part: int, scene: dict, a: int, b: int) -> np.n
 
 def explained_by(scene: dict, delta: float) -> dict[int, int]:
     """part j -> the part i whose motion best explains j's points, if one does within
-    ``delta`` in every ordered pair (a, b) in which j appears in both frames and i in frame a."""
+    ``delta`` in every ordered pair (a, b) in which j appears in both frames and i in frame a.
+
+    One explainer per part: parts that all share one motion are joined through these links,
+    which near-ties could in principle leave as two groups (overstating the ceiling); parts
+    with identical poses tie exactly and join."""
     pc, segm = scene["pc"].astype(np.float64), scene["segm"]
     parts = np.unique(segm).tolist()
     result = {}
@@ -104,7 +108,7 @@ def main() -> None:
     metrics: dict[str, SegmentationMetrics] = defaultdict(SegmentationMetrics)
     merged_parts: dict[str, list[int]] = defaultdict(lambda: [0, 0])
     scenes = list(dict.fromkeys(key.scene for key in dataset.pairs))
-    for scene_id in scenes:  # every frame of every scene once (the test pairs' sources)
+    for scene_id in scenes:  # every frame of every scene once (val/test: the pairs' sources)
         scene = dataset.load_scene(scene_id)
         parent = explained_by(scene, args.delta)
         category = categories.get(scene_id, "all")

@@ -35,9 +35,12 @@ def pose(rotation: np.ndarray, pivot: np.ndarray) -> np.ndarray:
     return out
 
 
-def spinning_disk_scene(rng: np.random.Generator, frames: int = 4, n: int = 150) -> dict:
-    """Part 1 a static slab, part 2 a disk spinning about its own axis (y), part 3 a door
-    swinging about its hinge; every frame samples each surface afresh, as a camera would."""
+def spinning_disk_scene(
+    rng: np.random.Generator, drift: float = 0.0, swing: float = 0.3, frames: int = 4, n: int = 150
+) -> dict:
+    """Part 1 a slab drifting along x by ``drift`` a frame, part 2 a disk spinning about its own
+    axis (y), part 3 a door swinging about its hinge by ``swing`` rad a frame; every frame
+    samples each surface afresh, as a camera would."""
     def slab():  # long in x, so that turning it about y moves it
         return np.c_[rng.uniform(-0.5, 0.5, n), np.full(n, -0.1), rng.uniform(-0.1, 0.1, n)]
 
@@ -51,12 +54,15 @@ def spinning_disk_scene(rng: np.random.Generator, frames: int = 4, n: int = 150)
     hinge = np.array([0.5, 0.0, 0.5])
     pc, segm, poses = [], [], []
     for f in range(frames):
-        spin, swing = pose(rotation_y(0.7 * f), np.zeros(3)), pose(rotation_y(0.3 * f), hinge)
+        shift = np.eye(4)
+        shift[0, 3] = drift * f
+        spin, turn = pose(rotation_y(0.7 * f), np.zeros(3)), pose(rotation_y(swing * f), hinge)
         parts = [slab(), disk(), door()]
-        moved = [parts[0], parts[1] @ spin[:3, :3].T, parts[2] @ swing[:3, :3].T + swing[:3, 3]]
+        moved = [parts[0] + shift[:3, 3], parts[1] @ spin[:3, :3].T,
+                 parts[2] @ turn[:3, :3].T + turn[:3, 3]]  # fmt: skip
         pc.append(np.concatenate(moved))
         segm.append(np.repeat([1, 2, 3], n))
-        poses.append(np.stack([np.eye(4), spin, swing]))
+        poses.append(np.stack([shift, spin, turn]))
     return {"pc": np.stack(pc), "segm": np.stack(segm),
             "cam": np.repeat(np.eye(4)[None], frames, 0), "poses": np.stack(poses)}  # fmt: skip
 
@@ -65,6 +71,14 @@ def test_a_part_spinning_about_its_symmetry_axis_is_explained_by_its_neighbour()
     ceiling = load_script()
     scene = spinning_disk_scene(np.random.default_rng(0))
     assert ceiling.explained_by(scene, delta=0.02) == {2: 1}
+
+
+def test_the_part_that_explains_a_motion_best_is_chosen():
+    """Part 1 drifts by 0.01 a frame, part 3 stays: both explain the disk (part
+    2) within delta, part 3 better, although part 1 comes first."""
+    ceiling = load_script()
+    scene = spinning_disk_scene(np.random.default_rng(0), drift=0.01, swing=0.0, n=400)
+    assert ceiling.explained_by(scene, delta=0.02)[2] == 3
 
 
 def test_merged_labels_join_chains_and_mutual_pairs():

@@ -60,7 +60,9 @@ def test_clouds_of_a_batch_are_restricted_each_on_its_own():
     clean[:, 0] += 2.0 * ~half  # two big slots, and a third one that wins no point
     clean[:, 1] += 2.0 * half
     clean = clean / clean.sum(-1, keepdim=True)
-    points = torch.stack([soft_points, hard_points, soft_points])
+    # each cloud elsewhere, so that distances taken across clouds would show
+    points = torch.stack([soft_points, hard_points.flip(0) + 5.0, -soft_points])
+    hard = hard.flip(0)
     masks = torch.stack([soft, hard, clean])
     out = restrict_to_large_slots(points, masks, min_points=5)
     for b in range(3):
@@ -81,7 +83,7 @@ def test_restricting_away_the_sliver_raises_ap():
 def test_the_largest_slot_always_stays():
     masks = torch.nn.functional.one_hot(torch.tensor([[0, 0, 1]]), 2).float()
     out = restrict_to_large_slots(torch.rand(1, 3, 3), masks, min_points=10)
-    assert out[0].argmax(-1).tolist() == [0, 0, 0]
+    torch.testing.assert_close(out, torch.tensor([[[1.0, 0.0], [1.0, 0.0], [1.0, 0.0]]]))
 
 
 def test_bad_arguments_are_refused():

@@ -16,7 +16,7 @@ def restrict_to_large_slots(
     slot (a sliver of a few boundary points, which the protocol would score as a false
     positive part) thereby go to their most probable large slot, and every segment's
     confidence (its mean probability) no longer counts the mass that its points put on slots
-    that are no segment at all (empty or tiny ones), which is what moves AP most
+    that are no segment at all (empty or tiny ones); the AP gain needs the latter
     (docs/findings.md, session 10). A point that no large slot gives any probability (hard
     masks, as the clustering baselines') takes the row of its nearest point in a large slot.
     The largest slot of a cloud always counts as large.
