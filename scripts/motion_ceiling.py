@@ -22,7 +22,6 @@ per-point invariant head on exactly symmetric twins (session 9).
 from __future__ import annotations
 
 import argparse
-import json
 from collections import defaultdict
 from itertools import permutations
 from pathlib import Path
@@ -30,8 +29,9 @@ from pathlib import Path
 import numpy as np
 import torch
 from scipy.spatial import cKDTree
-from split_metrics import twin_of
+from split_metrics import scene_categories, twin_of
 
+from multibody.baselines.common import labels_to_masks
 from multibody.data.sapien import SapienDataset, part_flow
 from multibody.metrics import SegmentationMetrics
 
@@ -86,12 +86,6 @@ def merged_labels(segm: np.ndarray, explained: dict[int, int]) -> np.ndarray:
     return np.vectorize(root)(segm)
 
 
-def one_hot(labels: np.ndarray) -> torch.Tensor:
-    """labels (N,) -> masks (1, N, S), one slot per distinct label."""
-    _, index = np.unique(labels, return_inverse=True)
-    return torch.nn.functional.one_hot(torch.from_numpy(index)).double().unsqueeze(0)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -103,8 +97,7 @@ def main() -> None:
     args = parser.parse_args()
 
     dataset = SapienDataset(args.root, args.subset, args.split)
-    categories_file = dataset.folder / "categories.json"
-    categories = json.loads(categories_file.read_text()) if categories_file.is_file() else {}
+    categories = scene_categories(dataset)
     metrics: dict[str, SegmentationMetrics] = defaultdict(SegmentationMetrics)
     merged_parts: dict[str, list[int]] = defaultdict(lambda: [0, 0])
     scenes = list(dict.fromkeys(key.scene for key in dataset.pairs))
@@ -121,8 +114,9 @@ def main() -> None:
                 if twin is not None:
                     labels[labels == twin] = label
             gt = torch.from_numpy(segm).unsqueeze(0)
+            pred = torch.from_numpy(labels_to_masks(labels, len(np.unique(labels))))[None]
             for name in dict.fromkeys((category, "all")):
-                metrics[name].update(one_hot(labels), gt, [scene_id])
+                metrics[name].update(pred, gt, [scene_id])
                 merged_parts[name][0] += len(np.unique(gt)) - len(np.unique(labels))
                 merged_parts[name][1] += len(np.unique(gt))
     for name, metric in sorted(metrics.items()):

@@ -53,6 +53,13 @@ def twin_of(points: np.ndarray, segm: np.ndarray, label: int) -> int | None:
     return None
 
 
+def scene_categories(dataset: object) -> dict[str, str]:
+    """scene id -> category, from the ``categories.json`` that the generated articulated data
+    writes beside its scenes (multibody.data.articulated); empty for other data."""
+    path = Path(getattr(dataset, "folder", ".")) / "categories.json"
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
 def parts_found(points: np.ndarray, segm: np.ndarray, hard: np.ndarray) -> list[tuple[str, bool]]:
     """(twin | single, found) of each ground-truth part of one frame."""
     rows = []
@@ -79,8 +86,7 @@ def main() -> None:
     net, _ = load_network(args.run_dir, args.which)
     dataset = run_dataset(args.run_dir, args.split, args.root_dir)
     # the generated articulated data names each scene's category (multibody.data.articulated)
-    categories_file = Path(getattr(dataset, "folder", ".")) / "categories.json"
-    categories = json.loads(categories_file.read_text()) if categories_file.is_file() else {}
+    categories = scene_categories(dataset)
     subset = Subset(dataset, range(min(args.max_pairs, len(dataset))))
     metric, used, parts = SegmentationMetrics(), [], []
     found: dict[tuple[str, str], list[bool]] = defaultdict(list)
