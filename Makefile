@@ -27,6 +27,7 @@ bench:
 	$(BIN)/python benchmarks/throughput.py
 	$(BIN)/python benchmarks/generate_speed.py
 	$(BIN)/python benchmarks/generate_speed_scenes.py
+	$(BIN)/python benchmarks/postprocess.py
 
 baselines: install
 	bash scripts/baselines.sh

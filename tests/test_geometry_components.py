@@ -7,7 +7,7 @@ from hydra.utils import instantiate
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
-from multibody.geometry import radius_connected_components, split_disconnected_slots
+from multibody.geometry import radius_connected_components, sampling, split_disconnected_slots
 from multibody.geometry.rotations import random_rotation
 from multibody.metrics import SegmentationMetrics
 from tests.helpers import compose_config
@@ -22,8 +22,10 @@ def reference_components(points: np.ndarray, labels: np.ndarray, radius: float) 
     return np.array([first[c] for c in comp])
 
 
+@pytest.mark.parametrize("chunk_bytes", [1000, 1 << 24])  # many row chunks, or one
 @pytest.mark.parametrize("radius", [0.05, 0.15, 0.4])
-def test_components_match_scipy(radius):
+def test_components_match_scipy(radius, chunk_bytes, monkeypatch):
+    monkeypatch.setattr(sampling, "CHUNK_BYTES", chunk_bytes)
     gen = torch.Generator().manual_seed(0)
     points = torch.rand(3, 200, 3, generator=gen)
     labels = torch.randint(0, 4, (3, 200), generator=gen)

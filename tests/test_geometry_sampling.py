@@ -10,6 +10,8 @@ from multibody.geometry.sampling import (
     farthest_point_sampling,
     gather_points,
     knn,
+    nearest_allowed,
+    radius_edges,
 )
 
 
@@ -137,8 +139,46 @@ def test_row_chunks_cover_rows_in_order(monkeypatch):
     assert [(s.start, s.stop) for s in sampling.row_chunks(2, 1000)] == [(0, 1), (1, 2)]
 
 
+@pytest.mark.parametrize("chunk_bytes", [100, 1 << 24])
+def test_nearest_allowed_matches_a_point_by_point_search(rng, monkeypatch, chunk_bytes):
+    monkeypatch.setattr(sampling, "CHUNK_BYTES", chunk_bytes)  # one row per chunk, or one chunk
+    points = torch.rand(2, 40, 3, generator=rng)
+    allowed = torch.rand(2, 40, generator=rng) < 0.3
+    allowed[:, 0] = True
+    out = nearest_allowed(points, allowed)
+    for b in range(2):
+        candidates = allowed[b].nonzero().squeeze(-1)
+        for i in range(40):
+            d = [float((points[b, i] - points[b, j]).square().sum()) for j in candidates]
+            assert out[b, i] == candidates[d.index(min(d))]
+
+
+@pytest.mark.parametrize("chunk_bytes", [100, 1 << 24])
+def test_radius_edges_match_a_pair_by_pair_scan(rng, monkeypatch, chunk_bytes):
+    monkeypatch.setattr(sampling, "CHUNK_BYTES", chunk_bytes)
+    points = torch.rand(2, 30, 3, generator=rng)
+    labels = torch.randint(0, 3, (2, 30), generator=rng)
+    for same in (None, labels):
+        src, dst = radius_edges(points, 0.3, same=same)
+        want = {
+            (b * 30 + i, b * 30 + j)
+            for b in range(2)
+            for i in range(30)
+            for j in range(30)
+            if i != j
+            and float((points[b, i] - points[b, j]).norm()) < 0.3
+            and (same is None or labels[b, i] == labels[b, j])
+        }
+        assert set(zip(src.tolist(), dst.tolist(), strict=True)) == want and len(src) == len(want)
+        assert want  # the radius joins some pairs
+
+
 def test_bad_shapes_raise():
     with pytest.raises(ValueError, match="query"):
         knn(torch.zeros(1, 4, 2), torch.zeros(1, 4, 3), 2)
     with pytest.raises(ValueError, match="m must be"):
         farthest_point_sampling(torch.zeros(1, 4, 3), 5)
+    with pytest.raises(ValueError, match="at least one allowed"):
+        nearest_allowed(torch.zeros(2, 4, 3), torch.tensor([[True] * 4, [False] * 4]))
+    with pytest.raises(ValueError, match="radius must be"):
+        radius_edges(torch.zeros(1, 4, 3), 0.0)

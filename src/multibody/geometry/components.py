@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import torch
 
-from multibody.geometry.sampling import pairwise_sq_dist
+from multibody.geometry.sampling import radius_edges
 
 
 def radius_connected_components(
@@ -30,21 +30,19 @@ def radius_connected_components(
         )
     if radius <= 0:
         raise ValueError(f"radius_connected_components: radius must be > 0, got {radius}")
-    n = points.shape[1]
-    adjacent = (pairwise_sq_dist(points, points) < radius * radius) & (
-        labels[:, :, None] == labels[:, None, :]
-    )  # (B, N, N), reflexive
-    comp = torch.arange(n, device=points.device).expand(points.shape[0], n).clone()
-    # Min-label propagation, then pointer jumping (comp <- comp[comp]) to shortcut long
-    # chains; converges in O(log N)-ish rounds on surface samples, at most N in any case.
+    b, n = labels.shape
+    src, dst = radius_edges(points, radius, same=labels)
+    flat = torch.arange(b * n, device=points.device)
+    comp = flat.clone()  # flat ids: a component never leaves its cloud, as no edge does
+    # Min-label propagation along the edges, then pointer jumping (comp <- comp[comp]) to
+    # shortcut long chains; converges in O(log N)-ish rounds on surface samples, at most N.
     for _ in range(n):
-        neighbour_min = torch.where(adjacent, comp[:, None, :], n).amin(dim=-1)
-        new = torch.minimum(comp, neighbour_min)
-        new = new.gather(1, new)
+        new = comp.scatter_reduce(0, src, comp[dst], reduce="amin")
+        new = new[new]
         if torch.equal(new, comp):
             break
         comp = new
-    return comp
+    return comp.view(b, n) - flat.view(b, n)[:, :1]
 
 
 def split_disconnected_slots(

@@ -32,6 +32,55 @@ def pairwise_sq_dist(query: torch.Tensor, support: torch.Tensor) -> torch.Tensor
     return torch.cdist(query, support, compute_mode="donot_use_mm_for_euclid_dist").square()
 
 
+def nearest_allowed(points: torch.Tensor, allowed: torch.Tensor) -> torch.Tensor:
+    """Index of each point's nearest point among the allowed ones of its cloud.
+
+    points: (B, N, 3), allowed: (B, N) bool with at least one True per cloud -> (B, N) long.
+    Distances are computed in row chunks of :data:`CHUNK_BYTES`, so memory stays O(N) per
+    chunk row rather than the O(N^2) of a full distance matrix (8192-point KITTI-SF clouds).
+    """
+    _check_points("nearest_allowed: points", points)
+    if allowed.shape != points.shape[:2] or allowed.dtype != torch.bool:
+        raise ValueError(f"nearest_allowed: allowed must be a (B, N) bool mask, got "
+                         f"{tuple(allowed.shape)} {allowed.dtype}")  # fmt: skip
+    if not bool(allowed.any(dim=1).all()):
+        raise ValueError("nearest_allowed: every cloud needs at least one allowed point")
+    b, n = allowed.shape
+    barred = ~allowed.unsqueeze(1)  # (B, 1, N)
+    out = torch.empty(b, n, dtype=torch.long, device=points.device)
+    for sl in row_chunks(n, b * n * points.element_size()):
+        dist = pairwise_sq_dist(points[:, sl], points).masked_fill_(barred, float("inf"))
+        out[:, sl] = dist.argmin(dim=-1)
+    return out
+
+
+def radius_edges(
+    points: torch.Tensor, radius: float, same: torch.Tensor | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The directed edges (i, j), i != j, between points of one cloud closer than ``radius``.
+
+    points: (B, N, 3); same: optional (B, N) labels, then only points of one label are joined
+    -> (src, dst) long (E,), flat indices b * N + i into the batch. Distances are computed in
+    row chunks of :data:`CHUNK_BYTES`, so memory is O(E) plus one chunk, never (B, N, N).
+    """
+    _check_points("radius_edges: points", points)
+    if radius <= 0:
+        raise ValueError(f"radius_edges: radius must be > 0, got {radius}")
+    b, n = points.shape[:2]
+    index = torch.arange(n, device=points.device)
+    offset = (torch.arange(b, device=points.device) * n).view(b, 1, 1)
+    src, dst = [index.new_zeros(0)], [index.new_zeros(0)]
+    for sl in row_chunks(n, b * n * points.element_size()):
+        close = pairwise_sq_dist(points[:, sl], points) < radius * radius  # (B, R, N)
+        close &= index[sl, None] != index[None, :]
+        if same is not None:
+            close &= same[:, sl, None] == same[:, None, :]
+        bb, ii, jj = close.nonzero(as_tuple=True)
+        src.append(offset[bb, 0, 0] + ii + sl.start)
+        dst.append(offset[bb, 0, 0] + jj)
+    return torch.cat(src), torch.cat(dst)
+
+
 def farthest_point_sampling(points: torch.Tensor, m: int) -> torch.Tensor:
     """Deterministic farthest point sampling: start at index 0, argmax ties go to the lowest index.
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from multibody.geometry.sampling import pairwise_sq_dist
+from multibody.geometry.sampling import nearest_allowed
 
 
 def restrict_to_large_slots(
@@ -37,8 +37,7 @@ def restrict_to_large_slots(
     out = kept / total.clamp_min(torch.finfo(masks.dtype).tiny)
     orphan = total.squeeze(-1) == 0  # (B, N)
     if orphan.any():
-        in_small = ~large.gather(1, labels)
-        dist = pairwise_sq_dist(points, points).masked_fill(in_small.unsqueeze(1), float("inf"))
-        nearest = dist.argmin(dim=-1, keepdim=True).expand_as(out)  # (B, N, S)
+        nearest = nearest_allowed(points, large.gather(1, labels))
+        nearest = nearest.unsqueeze(-1).expand_as(out)  # (B, N, S)
         out = torch.where(orphan.unsqueeze(-1), out.gather(1, nearest), out)
     return out
