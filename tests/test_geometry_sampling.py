@@ -182,3 +182,5 @@ def test_bad_shapes_raise():
         nearest_allowed(torch.zeros(2, 4, 3), torch.tensor([[True] * 4, [False] * 4]))
     with pytest.raises(ValueError, match="radius must be"):
         radius_edges(torch.zeros(1, 4, 3), 0.0)
+    with pytest.raises(ValueError, match="same must be"):
+        radius_edges(torch.zeros(1, 4, 3), 0.1, same=torch.zeros(1, 5, dtype=torch.long))

@@ -66,9 +66,11 @@ def radius_edges(
     _check_points("radius_edges: points", points)
     if radius <= 0:
         raise ValueError(f"radius_edges: radius must be > 0, got {radius}")
+    if same is not None and same.shape != points.shape[:2]:
+        raise ValueError(f"radius_edges: same must be (B, N) labels of the points "
+                         f"{tuple(points.shape)}, got {tuple(same.shape)}")  # fmt: skip
     b, n = points.shape[:2]
     index = torch.arange(n, device=points.device)
-    offset = (torch.arange(b, device=points.device) * n).view(b, 1, 1)
     src, dst = [index.new_zeros(0)], [index.new_zeros(0)]
     for sl in row_chunks(n, b * n * points.element_size()):
         close = pairwise_sq_dist(points[:, sl], points) < radius * radius  # (B, R, N)
@@ -76,8 +78,8 @@ def radius_edges(
         if same is not None:
             close &= same[:, sl, None] == same[:, None, :]
         bb, ii, jj = close.nonzero(as_tuple=True)
-        src.append(offset[bb, 0, 0] + ii + sl.start)
-        dst.append(offset[bb, 0, 0] + jj)
+        src.append(bb * n + ii + sl.start)
+        dst.append(bb * n + jj)
     return torch.cat(src), torch.cat(dst)
 
 
