@@ -4,9 +4,9 @@ Usage: ``python benchmarks/postprocess.py [--points 512 8192] [--repeats 3]``. E
 runs ``repeats`` times, each in a fresh process so that its peak resident memory is its own;
 the allocator makes that peak vary from run to run (x3 at 2 threads), so the largest is
 reported, with the median time. The clouds are uniform in a
-30 x 3 x 30 box (a KITTI-SF scene's extent after ground removal) with hard masks over 12
-slots and a 5-point sliver slot; radius, minimum segment size and slot count are read from
-``conf/dataset/kittisf.yaml``.
+30 x 3 x 30 box (a KITTI-SF scene's extent after ground removal) with hard masks: every
+slot but the last holds random points, the last a 5-point sliver; radius, minimum segment
+size and slot count are read from ``conf/dataset/kittisf.yaml``.
 The last line printed is JSON: ``{"<function>@<points>": {"seconds": s, "peak_rss_mib": m}}``.
 """
 
@@ -28,16 +28,17 @@ from multibody.geometry import split_disconnected_slots
 from multibody.models import restrict_to_large_slots
 
 SCALE = OmegaConf.load(Path(__file__).parents[1] / "conf/dataset/kittisf.yaml").scale
-USED_SLOTS = 12
+SCENE_EXTENT = (30.0, 3.0, 30.0)
+SLIVER_POINTS = 5
 
 
 def run_case(function: str, points: int) -> dict[str, float]:
     """Seconds and peak RSS growth (MiB) of one call of ``function`` on one cloud."""
-    slots = SCALE.num_slots + USED_SLOTS  # room for the split's new slots
+    slots = SCALE.num_slots
     gen = torch.Generator().manual_seed(0)
-    xyz = torch.rand(1, points, 3, generator=gen) * torch.tensor([30.0, 3.0, 30.0])
-    labels = torch.randint(0, USED_SLOTS, (1, points), generator=gen)
-    labels[:, :5] = slots - 1
+    xyz = torch.rand(1, points, 3, generator=gen) * torch.tensor(SCENE_EXTENT)
+    labels = torch.randint(0, slots - 1, (1, points), generator=gen)
+    labels[:, :SLIVER_POINTS] = slots - 1
     masks = torch.nn.functional.one_hot(labels, slots).float()
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     start = time.perf_counter()

@@ -4,6 +4,7 @@ import pytest
 import torch
 from hydra.utils import instantiate
 
+from multibody.geometry import sampling
 from multibody.metrics import SegmentationMetrics
 from multibody.models import restrict_to_large_slots
 from tests.helpers import compose_config
@@ -52,7 +53,9 @@ def test_restrict_matches_the_point_by_point_reference(soft):
     torch.testing.assert_close(restrict_to_large_slots(points[None], masks[None], 4), masks[None])
 
 
-def test_clouds_of_a_batch_are_restricted_each_on_its_own():
+@pytest.mark.parametrize("chunk_bytes", [100, 1 << 24])  # one row per chunk, or one chunk
+def test_clouds_of_a_batch_are_restricted_each_on_its_own(chunk_bytes, monkeypatch):
+    monkeypatch.setattr(sampling, "CHUNK_BYTES", chunk_bytes)
     soft_points, soft, _ = two_parts_and_a_sliver(soft=True)
     hard_points, hard, _ = two_parts_and_a_sliver(soft=False)
     clean = torch.softmax(torch.randn(80, 3, generator=torch.Generator().manual_seed(1)), -1)
