@@ -1,0 +1,95 @@
+"""Diagnostic: train.py with the consensus fed another motion than the motion head's.
+
+    .venv/bin/python scripts/consensus_diagnostics.py {oracle,kabsch} [train.py overrides ...]
+
+- ``oracle``: in every training step the head's ``rot, trans`` are replaced by the weighted
+  Kabsch fit of the *ground-truth* flow under the predicted soft masks (frame 2's consensus
+  inverts them, as it does the head's), so beta = exp(-tau ||R p + t - p'||) measures how far
+  the memory's flow is from each slot's true rigid motion.
+- ``kabsch``: beta from each frame's own Kabsch fits of the memory's flow (the motions l_seg
+  uses), i.e. a redescending robust l_seg with no head at all.
+
+Everything else (data, losses, callbacks, checkpoints, test) is train.py's; the numbers of
+docs/findings.md, session 11, come from ``experiment=demo`` runs of both.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from multibody.geometry.kabsch import weighted_kabsch  # noqa: E402
+from multibody.training.module import MultibodyModule  # noqa: E402
+
+MODES = ("oracle", "kabsch")
+
+
+def oracle_motion(out: dict[str, torch.Tensor], pc1: torch.Tensor, flow: torch.Tensor) -> dict:
+    """``out`` with rot (B, S, 3, 3), trans (B, S, 3) the Kabsch fits of pc1 -> pc1 + flow
+    (B, N, 3) under out["masks1"] (B, N, S), detached."""
+    with torch.no_grad():
+        rot, trans = weighted_kabsch(pc1, pc1 + flow, out["masks1"].detach().transpose(1, 2))
+    return {**out, "rot": rot, "trans": trans}
+
+
+def oracle_training_step(original: Callable) -> Callable:
+    """A ``training_step`` whose network output carries the ground-truth flow's motions."""
+
+    def step(self: MultibodyModule, batch: dict, batch_idx: int) -> Any:
+        net_forward = self.net.forward
+        self.net.forward = lambda pc1, pc2: oracle_motion(net_forward(pc1, pc2), pc1,
+                                                          batch["flow"])  # fmt: skip
+        try:
+            return original(self, batch, batch_idx)
+        finally:
+            del self.net.forward
+
+    return step
+
+
+def kabsch_frame_signal(
+    self: MultibodyModule,
+    points: torch.Tensor,
+    flow: torch.Tensor,
+    masks: torch.Tensor,
+    rot: torch.Tensor,
+    trans: torch.Tensor,
+) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor], torch.Tensor | None]:
+    """``MultibodyModule._frame_signal`` with beta from the frame's own Kabsch motions."""
+    target = points + flow
+    with torch.no_grad():
+        kabsch = weighted_kabsch(points, target, masks.detach().transpose(1, 2))
+    beta = None if self.consensus is None else self.consensus(points, target, *kabsch)
+    return flow, kabsch, beta
+
+
+def install(mode: str) -> None:
+    """Patch MultibodyModule for ``mode`` (one of :data:`MODES`)."""
+    if mode == "oracle":
+        MultibodyModule.training_step = oracle_training_step(MultibodyModule.training_step)
+    elif mode == "kabsch":
+        MultibodyModule._frame_signal = kabsch_frame_signal
+    else:
+        raise SystemExit(f"consensus_diagnostics: mode must be one of {MODES}, got {mode!r}")
+
+
+def main(argv: list[str]) -> None:
+    if not argv:
+        raise SystemExit(__doc__)
+    install(argv[0])
+    # train.py imported as a module: its Hydra config path must be given absolutely
+    sys.argv = [str(ROOT / "train.py"), f"--config-path={ROOT / 'conf'}", *argv[1:]]
+    import train
+
+    train.main()
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
