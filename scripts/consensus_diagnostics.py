@@ -54,20 +54,16 @@ def oracle_training_step(original: Callable) -> Callable:
     return step
 
 
-def kabsch_frame_signal(
-    self: MultibodyModule,
-    points: torch.Tensor,
-    flow: torch.Tensor,
-    masks: torch.Tensor,
-    rot: torch.Tensor,
-    trans: torch.Tensor,
-) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor], torch.Tensor | None]:
-    """``MultibodyModule._frame_signal`` with beta from the frame's own Kabsch motions."""
-    target = points + flow
-    with torch.no_grad():
-        kabsch = weighted_kabsch(points, target, masks.detach().transpose(1, 2))
-    beta = None if self.consensus is None else self.consensus(points, target, *kabsch)
-    return flow, kabsch, beta
+def kabsch_frame_signal(original: Callable) -> Callable:
+    """A ``_frame_signal`` that hands the consensus the frame's own Kabsch motions of the
+    memory's flow (points, flow (B, N, 3), masks (B, N, S)) in place of the head's."""
+
+    def signal(self: MultibodyModule, points, flow, masks, rot, trans) -> Any:
+        with torch.no_grad():
+            kabsch = weighted_kabsch(points, points + flow, masks.detach().transpose(1, 2))
+        return original(self, points, flow, masks, *kabsch)
+
+    return signal
 
 
 def install(mode: str) -> None:
@@ -75,7 +71,7 @@ def install(mode: str) -> None:
     if mode == "oracle":
         MultibodyModule.training_step = oracle_training_step(MultibodyModule.training_step)
     elif mode == "kabsch":
-        MultibodyModule._frame_signal = kabsch_frame_signal
+        MultibodyModule._frame_signal = kabsch_frame_signal(MultibodyModule._frame_signal)
     else:
         raise SystemExit(f"consensus_diagnostics: mode must be one of {MODES}, got {mode!r}")
 

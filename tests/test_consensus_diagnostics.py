@@ -12,6 +12,7 @@ import torch
 from multibody.geometry.rotations import random_rotation
 from multibody.training.callbacks import ConsensusReweighting
 from multibody.training.losses import part_residuals
+from multibody.training.module import MultibodyModule
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "consensus_diagnostics.py"
 
@@ -68,7 +69,8 @@ def test_kabsch_signal_takes_beta_from_the_frames_own_fits(script):
     consensus = ConsensusReweighting(tau=2.0, warmup_epochs=0)
     consensus.active = True
     head_rot, head_trans = torch.eye(3).expand(1, 3, 3, 3), torch.zeros(1, 3, 3)
-    _, kabsch, beta = script.kabsch_frame_signal(
+    signal = script.kabsch_frame_signal(MultibodyModule._frame_signal)
+    _, kabsch, beta = signal(
         SimpleNamespace(consensus=consensus), pc1, noisy, masks, head_rot, head_trans
     )
     want = torch.exp(-2.0 * part_residuals(pc1, pc1 + noisy, *kabsch)).transpose(1, 2)
