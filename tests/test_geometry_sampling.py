@@ -151,6 +151,11 @@ def test_nearest_allowed_matches_a_point_by_point_search(rng, monkeypatch, chunk
         for i in range(40):
             d = [float((points[b, i] - points[b, j]).square().sum()) for j in candidates]
             assert out[b, i] == candidates[d.index(min(d))]
+    # only the wanted rows: the same indices there, each other row its own index
+    query = torch.rand(2, 40, generator=rng) < 0.2
+    some = nearest_allowed(points, allowed, query=query)
+    assert torch.equal(some[query], out[query])
+    assert torch.equal(some[~query], torch.arange(40).expand(2, 40)[~query])
 
 
 @pytest.mark.parametrize("chunk_bytes", [100, 1 << 24])
@@ -180,6 +185,8 @@ def test_bad_shapes_raise():
         farthest_point_sampling(torch.zeros(1, 4, 3), 5)
     with pytest.raises(ValueError, match="at least one allowed"):
         nearest_allowed(torch.zeros(2, 4, 3), torch.tensor([[True] * 4, [False] * 4]))
+    with pytest.raises(ValueError, match="query must be"):
+        nearest_allowed(torch.zeros(1, 4, 3), torch.ones(1, 4, dtype=torch.bool), torch.ones(1, 4))
     with pytest.raises(ValueError, match="radius must be"):
         radius_edges(torch.zeros(1, 4, 3), 0.0)
     with pytest.raises(ValueError, match="same must be"):

@@ -32,26 +32,34 @@ def pairwise_sq_dist(query: torch.Tensor, support: torch.Tensor) -> torch.Tensor
     return torch.cdist(query, support, compute_mode="donot_use_mm_for_euclid_dist").square()
 
 
-def nearest_allowed(points: torch.Tensor, allowed: torch.Tensor) -> torch.Tensor:
+def nearest_allowed(
+    points: torch.Tensor, allowed: torch.Tensor, query: torch.Tensor | None = None
+) -> torch.Tensor:
     """Index of each point's nearest point among the allowed ones of its cloud.
 
-    points: (B, N, 3), allowed: (B, N) bool with at least one True per cloud -> (B, N) long.
-    Distances are computed in row chunks of :data:`CHUNK_BYTES`, so memory stays O(N) per
-    chunk row rather than the O(N^2) of a full distance matrix (8192-point KITTI-SF clouds).
+    points: (B, N, 3), allowed: (B, N) bool with at least one True per cloud; query: optional
+    (B, N) bool, the rows wanted (the others keep their own index, and row chunks without a
+    wanted row are skipped) -> (B, N) long. Distances are computed in row chunks of
+    :data:`CHUNK_BYTES`, so memory stays O(N) per chunk row rather than the O(N^2) of a full
+    distance matrix (8192-point KITTI-SF clouds).
     """
     _check_points("nearest_allowed: points", points)
-    if allowed.shape != points.shape[:2] or allowed.dtype != torch.bool:
-        raise ValueError(f"nearest_allowed: allowed must be a (B, N) bool mask, got "
-                         f"{tuple(allowed.shape)} {allowed.dtype}")  # fmt: skip
+    for name, mask in (("allowed", allowed), ("query", query)):
+        if mask is not None and (mask.shape != points.shape[:2] or mask.dtype != torch.bool):
+            raise ValueError(f"nearest_allowed: {name} must be a (B, N) bool mask, got "
+                             f"{tuple(mask.shape)} {mask.dtype}")  # fmt: skip
     if not bool(allowed.any(dim=1).all()):
         raise ValueError("nearest_allowed: every cloud needs at least one allowed point")
     b, n = allowed.shape
     barred = ~allowed.unsqueeze(1)  # (B, 1, N)
-    out = torch.empty(b, n, dtype=torch.long, device=points.device)
+    own = torch.arange(n, device=points.device).expand(b, n)
+    out = own.clone()
     for sl in row_chunks(n, b * n * points.element_size()):
+        if query is not None and not bool(query[:, sl].any()):
+            continue
         dist = pairwise_sq_dist(points[:, sl], points).masked_fill_(barred, float("inf"))
         out[:, sl] = dist.argmin(dim=-1)
-    return out
+    return out if query is None else torch.where(query, out, own)
 
 
 def radius_edges(

@@ -37,7 +37,7 @@ def restrict_to_large_slots(
     out = kept / total.clamp_min(torch.finfo(masks.dtype).tiny)
     orphan = total.squeeze(-1) == 0  # (B, N)
     if orphan.any():
-        nearest = nearest_allowed(points, large.gather(1, labels))
+        nearest = nearest_allowed(points, large.gather(1, labels), query=orphan)
         nearest = nearest.unsqueeze(-1).expand_as(out)  # (B, N, S)
         out = torch.where(orphan.unsqueeze(-1), out.gather(1, nearest), out)
     return out
