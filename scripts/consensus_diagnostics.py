@@ -55,13 +55,13 @@ def oracle_training_step(original: Callable) -> Callable:
 
 
 def kabsch_frame_signal(original: Callable) -> Callable:
-    """A ``_frame_signal`` that hands the consensus the frame's own Kabsch motions of the
-    memory's flow (points, flow (B, N, 3), masks (B, N, S)) in place of the head's."""
+    """A ``_frame_signal`` whose beta comes from the frame's own Kabsch motions of the memory's
+    flow (the ones it returns for l_seg) in place of the head's."""
 
     def signal(self: MultibodyModule, points, flow, masks, rot, trans) -> Any:
-        with torch.no_grad():
-            kabsch = weighted_kabsch(points, points + flow, masks.detach().transpose(1, 2))
-        return original(self, points, flow, masks, *kabsch)
+        flow, kabsch, _ = original(self, points, flow, masks, rot, trans)
+        beta = None if self.consensus is None else self.consensus(points, points + flow, *kabsch)
+        return flow, kabsch, beta
 
     return signal
 

@@ -9,7 +9,7 @@ rotated copies of a cloud pick the same neighbours.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import torch
 
@@ -30,6 +30,17 @@ def _check_points(name: str, points: torch.Tensor) -> None:
 def pairwise_sq_dist(query: torch.Tensor, support: torch.Tensor) -> torch.Tensor:
     """Squared Euclidean distances. query: (B, P, 3), support: (B, N, 3) -> (B, P, N)."""
     return torch.cdist(query, support, compute_mode="donot_use_mm_for_euclid_dist").square()
+
+
+def _self_sq_dist_chunks(
+    points: torch.Tensor, wanted: Callable[[slice], bool] | None = None
+) -> Iterator[tuple[slice, torch.Tensor]]:
+    """(rows, squared distances (B, R, N) of those rows of ``points`` (B, N, 3) to all of
+    its points) per row chunk of :data:`CHUNK_BYTES`; chunks that ``wanted`` rejects are skipped."""
+    b, n = points.shape[:2]
+    for sl in row_chunks(n, b * n * points.element_size()):
+        if wanted is None or wanted(sl):
+            yield sl, pairwise_sq_dist(points[:, sl], points)
 
 
 def nearest_allowed(
@@ -54,11 +65,9 @@ def nearest_allowed(
     barred = ~allowed.unsqueeze(1)  # (B, 1, N)
     own = torch.arange(n, device=points.device).expand(b, n)
     out = own.clone()
-    for sl in row_chunks(n, b * n * points.element_size()):
-        if query is not None and not bool(query[:, sl].any()):
-            continue
-        dist = pairwise_sq_dist(points[:, sl], points).masked_fill_(barred, float("inf"))
-        out[:, sl] = dist.argmin(dim=-1)
+    wanted = None if query is None else lambda sl: bool(query[:, sl].any())
+    for sl, dist in _self_sq_dist_chunks(points, wanted):
+        out[:, sl] = dist.masked_fill_(barred, float("inf")).argmin(dim=-1)
     return out if query is None else torch.where(query, out, own)
 
 
@@ -80,8 +89,8 @@ def radius_edges(
     b, n = points.shape[:2]
     index = torch.arange(n, device=points.device)
     src, dst = [index.new_zeros(0)], [index.new_zeros(0)]
-    for sl in row_chunks(n, b * n * points.element_size()):
-        close = pairwise_sq_dist(points[:, sl], points) < radius * radius  # (B, R, N)
+    for sl, dist in _self_sq_dist_chunks(points):
+        close = dist < radius * radius  # (B, R, N)
         close &= index[sl, None] != index[None, :]
         if same is not None:
             close &= same[:, sl, None] == same[:, None, :]
