@@ -1,6 +1,9 @@
-"""Diagnostic: train.py with the consensus fed another motion than the motion head's.
+"""Diagnostic: train.py with the consensus fed another motion than the motion head's, or with
+other weights than its beta.
 
-    .venv/bin/python scripts/consensus_diagnostics.py {oracle,kabsch} [train.py overrides ...]
+    .venv/bin/python scripts/consensus_diagnostics.py MODE [train.py overrides ...]
+
+MODE is one of:
 
 - ``oracle``: in every training step the head's ``rot, trans`` are replaced by the weighted
   Kabsch fit of the *ground-truth* flow under the predicted soft masks (frame 2's consensus
@@ -8,9 +11,16 @@
   the memory's flow is from each slot's true rigid motion.
 - ``kabsch``: beta from each frame's own Kabsch fits of the memory's flow (the motions l_seg
   uses), i.e. a redescending robust l_seg with no head at all.
+- ``refit``: the same beta weights the Kabsch fit instead of l_seg: each slot's motion is
+  refitted once with weights M_s beta_s (a robust, reweighted Kabsch), and l_seg and the
+  online update use the refitted motions unweighted.
+- ``local``: beta from no motion at all: every slot's term of point i gets
+  exp(-tau || d_i - median of d over the smoothness kNN of i and i ||), which singles out
+  isolated gross flow errors (scripts/consensus_auc.py) without down-weighting a part that no
+  slot explains yet, as residual-based weights do.
 
 Everything else (data, losses, callbacks, checkpoints, test) is train.py's; the numbers of
-docs/findings.md, session 11, come from ``experiment=demo`` runs of both.
+docs/findings.md, sessions 11 and 12, come from ``experiment=demo`` runs of these modes.
 """
 
 from __future__ import annotations
@@ -26,9 +36,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from multibody.geometry.kabsch import weighted_kabsch  # noqa: E402
+from multibody.geometry.sampling import gather_points, knn  # noqa: E402
 from multibody.training.module import MultibodyModule  # noqa: E402
 
-MODES = ("oracle", "kabsch")
+MODES = ("oracle", "kabsch", "refit", "local")
 
 
 def oracle_motion(out: dict[str, torch.Tensor], pc1: torch.Tensor, flow: torch.Tensor) -> dict:
@@ -66,12 +77,54 @@ def kabsch_frame_signal(original: Callable) -> Callable:
     return signal
 
 
+def refit_frame_signal(original: Callable) -> Callable:
+    """A ``_frame_signal`` whose Kabsch motions are refitted with weights M_s beta_s, beta from
+    the first fits as in :func:`kabsch_frame_signal`, and whose l_seg gets no beta."""
+    kabsch_signal = kabsch_frame_signal(original)
+
+    def signal(self: MultibodyModule, points, flow, masks, rot, trans) -> Any:
+        flow, kabsch, beta = kabsch_signal(self, points, flow, masks, rot, trans)
+        if beta is not None:
+            with torch.no_grad():
+                weights = (masks.detach() * beta).transpose(1, 2)
+                kabsch = weighted_kabsch(points, points + flow, weights)
+        return flow, kabsch, None
+
+    return signal
+
+
+def local_flow_deviation(points: torch.Tensor, flow: torch.Tensor, k: int) -> torch.Tensor:
+    """(B, N): || flow_i - median of flow over the k nearest points of i (i included) ||, for
+    points, flow (B, N, 3)."""
+    _, idx = knn(points, points, k)
+    return (flow - gather_points(flow, idx).median(dim=2).values).norm(dim=-1)
+
+
+def local_frame_signal(original: Callable) -> Callable:
+    """A ``_frame_signal`` whose beta (B, N, S) is exp(-tau * local_flow_deviation) of the
+    memory's flow over the smoothness term's kNN plus the point, the same for every slot."""
+
+    def signal(self: MultibodyModule, points, flow, masks, rot, trans) -> Any:
+        flow, kabsch, beta = original(self, points, flow, masks, rot, trans)
+        if beta is not None:
+            with torch.no_grad():
+                deviation = local_flow_deviation(points, flow, self.loss.smooth.knn + 1)
+                beta = torch.exp(-self.consensus.tau * deviation).unsqueeze(-1).expand_as(beta)
+        return flow, kabsch, beta
+
+    return signal
+
+
 def install(mode: str) -> None:
     """Patch MultibodyModule for ``mode`` (one of :data:`MODES`)."""
     if mode == "oracle":
         MultibodyModule.training_step = oracle_training_step(MultibodyModule.training_step)
     elif mode == "kabsch":
         MultibodyModule._frame_signal = kabsch_frame_signal(MultibodyModule._frame_signal)
+    elif mode == "refit":
+        MultibodyModule._frame_signal = refit_frame_signal(MultibodyModule._frame_signal)
+    elif mode == "local":
+        MultibodyModule._frame_signal = local_frame_signal(MultibodyModule._frame_signal)
     else:
         raise SystemExit(f"consensus_diagnostics: mode must be one of {MODES}, got {mode!r}")
 
