@@ -146,6 +146,7 @@ class ConsensusReweighting(L.Callback):
     motion that explains it best, so a point whose flow no part motion explains (a gross flow
     error) loses weight, while a point that sits in the wrong slot keeps the gradient that
     moves it out (the slot form down-weights exactly those: docs/findings.md, session 11).
+    Measured on the demo, the point form tested lower than the slot form (session 12).
     It plugs itself into the module (``pl_module.consensus``); before ``warmup_epochs`` it
     returns None (no reweighting), so an untrained motion head cannot zero the loss.
     ``tau = None`` disables consensus (the ablation row without it).
