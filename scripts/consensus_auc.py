@@ -56,13 +56,13 @@ def residual_scores(
 ) -> dict[str, torch.Tensor]:
     """Flat scores (B * N,) of one batch: points, target (B, N, 3), masks (B, N, S), the motion
     head's rot (B, S, 3, 3), trans (B, S, 3)."""
-    own = masks.argmax(-1, keepdim=True).unsqueeze(1)  # (B, 1, N, 1) -> gathered over slots
+    own = masks.argmax(-1).unsqueeze(1)  # (B, 1, N): the slot index to gather per point
     scores = {}
     for name, motion in (("kabsch", weighted_kabsch(points, target, masks.transpose(1, 2))),
                          ("head", (rot, trans))):  # fmt: skip
         res = part_residuals(points, target, *motion)  # (B, S, N)
         scores[f"{name}_min"] = res.min(dim=1).values.flatten()
-        scores[f"{name}_own"] = res.gather(1, own.squeeze(-1)).flatten()
+        scores[f"{name}_own"] = res.gather(1, own).flatten()
     return scores
 
 
