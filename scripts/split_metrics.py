@@ -16,13 +16,18 @@ twin: a part is found when a predicted segment (argmax slot) overlaps it with Io
 a true positive of the metrics; its twin is another part of the frame with a point count
 within a factor 1.43 and principal-axis spreads within 25 % (+0.005) of its own (two temples,
 two knobs, two doors).
+
+Predicted segments, per category: each hard segment is a true positive (IoU >= 0.5 with a
+part), else a sliver (under ``--sliver`` points), a piece (more than 80 % of its points in one
+part: over-segmentation) or a mixture (a segment across parts): where precision is lost
+(session 13).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-from collections import defaultdict
+from collections import Counter, defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -72,6 +77,22 @@ def parts_found(points: np.ndarray, segm: np.ndarray, hard: np.ndarray) -> list[
     return rows
 
 
+def segment_kinds(segm: np.ndarray, hard: np.ndarray, sliver: int = 20) -> list[str]:
+    """tp | sliver | piece | mixture of each predicted segment (hard label) of one frame."""
+    kinds = []
+    for slot in np.unique(hard):
+        seg = hard == slot
+        overlap = np.array([(seg & (segm == label)).sum() for label in np.unique(segm)])
+        union = np.array([(seg | (segm == label)).sum() for label in np.unique(segm)])
+        if (overlap / union).max() >= 0.5:
+            kinds.append("tp")
+        elif seg.sum() < sliver:
+            kinds.append("sliver")
+        else:
+            kinds.append("piece" if overlap.max() > 0.8 * seg.sum() else "mixture")
+    return kinds
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -81,6 +102,7 @@ def main() -> None:
     parser.add_argument("--max-pairs", type=int, default=96)
     parser.add_argument("--root-dir", type=Path, default=Path("."))
     parser.add_argument("--split-components", type=float, default=None, metavar="RADIUS")
+    parser.add_argument("--sliver", type=int, default=20, help="segments under it: slivers")
     args = parser.parse_args()
 
     net, _ = load_network(args.run_dir, args.which)
@@ -90,6 +112,7 @@ def main() -> None:
     subset = Subset(dataset, range(min(args.max_pairs, len(dataset))))
     metric, used, parts = SegmentationMetrics(), [], []
     found: dict[tuple[str, str], list[bool]] = defaultdict(list)
+    kinds: dict[str, Counter] = defaultdict(Counter)
     with torch.no_grad():
         for batch in DataLoader(subset, batch_size=8):
             masks = net(batch["pc1"], batch["pc2"])["masks1"]
@@ -102,8 +125,10 @@ def main() -> None:
             parts += [len(torch.unique(s)) for s in batch["segm1"]]
             for points, segm, pred, scene in zip(batch["pc1"].numpy(), batch["segm1"].numpy(),
                                                  hard.numpy(), batch["scene"], strict=True):
+                category = categories.get(scene, "all")
                 for kind, hit in parts_found(points, segm, pred):
-                    found[(categories.get(scene, "all"), kind)].append(hit)
+                    found[(category, kind)].append(hit)
+                kinds[category].update(segment_kinds(segm, pred, args.sliver))
     results = {k: round(100 * float(v), 1) for k, v in metric.compute().items()
                if k in ("AP", "PQ", "mIoU", "RI")}
     print(f"{args.split} ({len(subset)} pairs, {args.which} checkpoint): {results}")
@@ -111,6 +136,9 @@ def main() -> None:
           f"ground-truth parts {sum(parts) / len(parts):.2f}")
     for (category, kind), hits in sorted(found.items()):
         print(f"parts found: {category:16s} {kind:6s} {np.mean(hits):.2f} of {len(hits)}")
+    for category, counts in sorted(kinds.items()):
+        print(f"segments: {category:16s} " + " ".join(
+            f"{kind} {counts[kind]}" for kind in ("tp", "piece", "mixture", "sliver")))
 
 
 if __name__ == "__main__":

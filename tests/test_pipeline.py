@@ -116,6 +116,14 @@ def test_eval_tests_a_checkpoint(tiny_run, tmp_path):
         pytest.approx(results)
     )
     assert 0.0 <= results["AP"] <= 1.0 and results["EPE3D"] > 0
+    # the rotation ensemble changes the masks that are scored, not the motions
+    cfg = compose_config(
+        [f"ckpt_path={ckpt}", f"dataset.datamodule.root={data}", "model.module.eval_rotations=4",
+         *EVAL_FAST], tmp_path / "ensemble", "eval", data_dir=data,
+    )  # fmt: skip
+    ensemble = run_eval(cfg)
+    assert ensemble["RI"] != pytest.approx(results["RI"])
+    assert ensemble["EPE3D"] == pytest.approx(results["EPE3D"])
 
 
 def test_flow_and_motion_are_scored_on_the_test_motion_pairs(tiny_run, tmp_path):

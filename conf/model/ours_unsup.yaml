@@ -31,3 +31,8 @@ module:
   seg_metric_options: ${metrics}
   # what the segmentation metrics score: the slots, or a post-process of them (conf/postprocess)
   mask_postprocess: ${postprocess}
+  # validation and test score the masks averaged over this many rotated copies of each pair
+  # (1 = the network's own pass; multibody.models.ensemble): the EPN is exactly invariant only
+  # under its 60 anchors. The rotations are drawn once with eval_rotation_seed.
+  eval_rotations: 1
+  eval_rotation_seed: 0

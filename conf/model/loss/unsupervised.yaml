@@ -24,3 +24,6 @@ smooth:
 rot_weight: 1.0
 trans_weight: 1.0
 rot_ce_weight: 0.1
+# weight of the slot-usage entropy (multibody.training.losses.slot_usage_entropy), on from the
+# smoothness start: a pull towards fewer slots, which the dynamic loss leaves free
+usage_weight: 0.0

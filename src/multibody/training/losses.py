@@ -172,6 +172,16 @@ def rotation_classification_loss(
     return (ce * mass).sum() / mass.sum().clamp_min(1e-8)
 
 
+def slot_usage_entropy(masks: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
+    """Mean entropy of each cloud's slot marginal: masks (B, N, S) -> scalar.
+
+    The dynamic loss does not care whether a rigid part fills one slot or two with the same
+    motion; the entropy of the marginal is concave, so it always falls when two slots merge.
+    """
+    usage = masks.mean(dim=1)
+    return -(usage * usage.clamp_min(eps).log()).sum(dim=-1).mean()
+
+
 class UnsupervisedLoss(nn.Module):
     """The paper's unsupervised objective (Section 3.4).
 
@@ -196,8 +206,11 @@ class UnsupervisedLoss(nn.Module):
         rot_ce_weight: float = 0.1,
         dynamic_form: str = "mixture",
         smooth_start_samples: int = 1000,
+        usage_weight: float = 0.0,
     ) -> None:
         super().__init__()
+        if usage_weight < 0:
+            raise ValueError(f"loss.usage_weight must be >= 0, got {usage_weight}")
         if smooth_start_samples < 0:
             raise ValueError(
                 f"loss.smooth_start_samples must be >= 0, got {smooth_start_samples}"
@@ -214,6 +227,7 @@ class UnsupervisedLoss(nn.Module):
         self.rot_weight = rot_weight
         self.trans_weight = trans_weight
         self.rot_ce_weight = rot_ce_weight
+        self.usage_weight = usage_weight
 
     def forward(
         self,
@@ -246,9 +260,12 @@ class UnsupervisedLoss(nn.Module):
         rot, trans = motion_loss(out["rot"], out["trans"], rot_k, pc1, target, out["masks1"])
         ce = rotation_classification_loss(out["rot_logits"], rot_k, out["masks1"])
         smooth_weight = self.smoothness_weight(samples)
+        usage = 0.5 * (slot_usage_entropy(out["masks1"]) + slot_usage_entropy(out["masks2"]))
+        usage_weight = self.usage_weight if smooth_weight > 0 else 0.0
         total = (
             self.seg_weight * seg
             + smooth_weight * smooth
+            + usage_weight * usage
             + self.rot_weight * rot
             + self.trans_weight * trans
             + self.rot_ce_weight * ce
@@ -260,6 +277,7 @@ class UnsupervisedLoss(nn.Module):
             "rot": rot,
             "trans": trans,
             "rot_ce": ce,
+            "usage": usage,
             "smooth_weight": torch.tensor(smooth_weight),
         }
 

@@ -13,6 +13,7 @@ from multibody.flow import FlowMemory
 from multibody.geometry.kabsch import weighted_kabsch
 from multibody.geometry.rotations import invert_rigid, rigid_flow
 from multibody.metrics import MotionMetrics, SceneFlowMetrics, SegmentationMetrics
+from multibody.models.ensemble import ensemble_rotations, rotation_ensemble_masks
 from multibody.training.checkpoint_io import config_differences, restore_rng_state, rng_state
 from multibody.training.losses import SupervisedLoss, UnsupervisedLoss
 
@@ -41,6 +42,8 @@ class MultibodyModule(L.LightningModule):
         ignore_npoint_thresh: int = 0,
         seg_metric_options: Mapping[str, Any] | None = None,
         mask_postprocess: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
+        eval_rotations: int = 1,
+        eval_rotation_seed: int = 0,
     ) -> None:
         super().__init__()
         self.net = net
@@ -51,6 +54,12 @@ class MultibodyModule(L.LightningModule):
         # metrics score, e.g. multibody.geometry.split_disconnected_slots; motion and flow
         # keep the network's S slots, which the motion head's (R, t) belong to
         self.mask_postprocess = mask_postprocess
+        # the segmentation that validation and test score: the masks averaged over this many
+        # rotated copies of each pair (1: the network's own; multibody.models.ensemble)
+        self.register_buffer(
+            "rotation_ensemble", ensemble_rotations(eval_rotations, eval_rotation_seed),
+            persistent=False,
+        )
         self.flow_memory: FlowMemory | None = None
         # set by ConsensusReweighting.setup: maps (points, target, rot, trans) -> beta or None
         self.consensus: Any = None
@@ -189,6 +198,9 @@ class MultibodyModule(L.LightningModule):
         out = self.net(batch["pc1"], batch["pc2"])
         if seg:
             masks = out["masks1"]
+            if len(self.rotation_ensemble):
+                masks = rotation_ensemble_masks(self.net, batch["pc1"], batch["pc2"], masks,
+                                                self.rotation_ensemble)
             if self.mask_postprocess is not None:
                 masks = self.mask_postprocess(batch["pc1"], masks)
             self.metrics[f"{split}_seg"].update(

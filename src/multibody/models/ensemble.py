@@ -1,0 +1,59 @@
+"""Rotation ensemble: segmentation masks averaged over rotated copies of the input pair.
+
+The EPN backbone is exactly invariant only under its 60 anchor rotations. Under others its
+kernel discretisation moves the masks: a random rotation changed the co-assignment of 26 % of
+the point pairs of a trained demo model on the test split's eyeglasses (docs/findings.md,
+session 13), as much as its error against the ground truth. Averaging the masks over a fixed
+set of rotations approximates the average over all of SO(3), which is exactly invariant.
+A part may land in another slot under another rotation, so each rotated pass's slots are
+matched to the unrotated pass's (Hungarian on the soft overlaps) before averaging.
+"""
+
+from __future__ import annotations
+
+import torch
+from scipy.optimize import linear_sum_assignment
+from torch import nn
+
+from multibody.geometry.rotations import random_rotation
+
+
+def ensemble_rotations(count: int, seed: int = 0) -> torch.Tensor:
+    """``count`` - 1 rotations (count - 1, 3, 3) drawn uniformly from SO(3) with ``seed``
+    (the unrotated pass is the ensemble's first member)."""
+    if count < 1:
+        raise ValueError(f"rotation ensemble: need at least 1 member, got {count}")
+    return random_rotation((count - 1,), torch.Generator().manual_seed(seed))
+
+
+def align_slots(reference: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
+    """``masks`` (B, N, S) with each cloud's slots permuted to overlap ``reference``
+    (B, N, S) most: slot s of the result is the slot that the assignment pairs with s."""
+    if masks.shape != reference.shape or masks.ndim != 3:
+        raise ValueError(f"align_slots: need two (B, N, S) masks of one shape, got "
+                         f"{tuple(reference.shape)} and {tuple(masks.shape)}")  # fmt: skip
+    overlap = (reference.transpose(1, 2) @ masks).detach().cpu().numpy()  # (B, S, S)
+    order = torch.stack(
+        [torch.as_tensor(linear_sum_assignment(-o)[1]) for o in overlap]
+    ).to(masks.device)  # (B, S): reference slot s <- masks slot order[b, s]
+    return masks.gather(2, order[:, None, :].expand_as(masks))
+
+
+@torch.no_grad()
+def rotation_ensemble_masks(
+    net: nn.Module,
+    pc1: torch.Tensor,
+    pc2: torch.Tensor,
+    masks: torch.Tensor,
+    rotations: torch.Tensor,
+) -> torch.Tensor:
+    """Frame-1 masks (B, N, S) averaged over the unrotated pass and the passes of the pair
+    pc1, pc2 (B, N, 3) rotated by each of ``rotations`` (R, 3, 3).
+
+    ``masks``: the unrotated pass's frame-1 masks, the reference that slots are matched to.
+    """
+    total = masks.clone()
+    for rot in rotations.to(pc1):
+        rotated = net(pc1 @ rot.T, pc2 @ rot.T)["masks1"]
+        total += align_slots(masks, rotated)
+    return total / (len(rotations) + 1)

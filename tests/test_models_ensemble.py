@@ -1,0 +1,86 @@
+"""Rotation ensemble: slot alignment, averaging, and what it buys under rotations."""
+
+import pytest
+import torch
+from torch import nn
+
+from multibody.models.ensemble import align_slots, ensemble_rotations, rotation_ensemble_masks
+from tests.helpers import compose_config
+from tests.test_models_heads import _clouds, _net, _random_rotation
+
+
+def _masks(b=3, n=40, s=5, seed=0):
+    gen = torch.Generator().manual_seed(seed)
+    return torch.randn(b, n, s, generator=gen).mul(3).softmax(-1)
+
+
+def test_align_slots_undoes_a_slot_permutation_per_cloud():
+    reference = _masks()
+    perms = [torch.tensor(p) for p in ([4, 2, 0, 1, 3], [0, 1, 2, 3, 4], [1, 0, 3, 4, 2])]
+    shuffled = torch.stack([m[:, p] for m, p in zip(reference, perms, strict=True)])
+    assert not torch.equal(shuffled, reference)
+    assert torch.equal(align_slots(reference, shuffled), reference)
+
+
+def test_align_slots_refuses_mismatched_shapes():
+    with pytest.raises(ValueError, match=r"\(B, N, S\)"):
+        align_slots(_masks(s=5), _masks(s=4))
+
+
+def test_ensemble_rotations_are_proper_and_seeded():
+    assert ensemble_rotations(1).shape == (0, 3, 3)
+    rots = ensemble_rotations(5, seed=3)
+    assert rots.shape == (4, 3, 3)
+    assert torch.allclose(rots @ rots.transpose(1, 2), torch.eye(3).expand(4, 3, 3), atol=1e-5)
+    assert torch.allclose(torch.linalg.det(rots), torch.ones(4), atol=1e-5)
+    assert torch.equal(rots, ensemble_rotations(5, seed=3))
+    with pytest.raises(ValueError, match="at least 1"):
+        ensemble_rotations(0)
+
+
+class _InvariantPermutingNet(nn.Module):
+    """Masks from the distance to the cloud mean (rotation invariant), with the slots of each
+    call permuted differently: the ensemble must match them back before averaging."""
+
+    def __init__(self):
+        super().__init__()
+        self.calls = 0
+
+    def forward(self, pc1, pc2):
+        radius = (pc1 - pc1.mean(1, keepdim=True)).norm(dim=-1, keepdim=True)
+        masks = (radius * torch.arange(1.0, 5.0) * 4).sin().mul(4).softmax(-1)
+        self.calls += 1
+        return {"masks1": masks.roll(self.calls, dims=-1)}
+
+
+def test_an_invariant_net_keeps_its_masks_whatever_the_slot_order():
+    net = _InvariantPermutingNet()
+    pc1, pc2 = _clouds(64)
+    pc1, pc2 = pc1.float(), pc2.float()
+    reference = net(pc1, pc2)["masks1"]
+    out = rotation_ensemble_masks(net, pc1, pc2, reference, ensemble_rotations(6))
+    assert net.calls == 6
+    assert torch.allclose(out, reference, atol=1e-5)
+
+
+def test_the_ensemble_moves_less_under_a_rotation_than_one_pass():
+    net = _net(handedness=False)
+    pc1, pc2 = _clouds()
+    rotations = ensemble_rotations(8, seed=1).double()
+    rot = _random_rotation(7)
+    with torch.no_grad():
+        single, turned = net(pc1, pc2)["masks1"], net(pc1 @ rot.T, pc2 @ rot.T)["masks1"]
+        ens = rotation_ensemble_masks(net, pc1, pc2, single, rotations)
+        ens_turned = rotation_ensemble_masks(net, pc1 @ rot.T, pc2 @ rot.T, turned, rotations)
+    one_pass = (turned - single).abs().mean()
+    assert one_pass > 1e-3  # the network alone is not invariant to this rotation
+    assert (ens_turned - ens).abs().mean() < 0.7 * one_pass
+
+
+def test_eval_rotations_reach_the_module(tmp_path):
+    from hydra.utils import instantiate
+
+    module = instantiate(compose_config(["model.module.eval_rotations=4"], tmp_path).model.module)
+    assert module.rotation_ensemble.shape == (3, 3, 3)
+    module = instantiate(compose_config([], tmp_path).model.module)
+    assert module.rotation_ensemble.shape == (0, 3, 3)
