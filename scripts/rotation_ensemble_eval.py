@@ -16,6 +16,8 @@ import argparse
 from pathlib import Path
 
 import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader
 
 from multibody.export import load_network, run_dataset
@@ -24,13 +26,22 @@ from multibody.models.ensemble import ensemble_rotations, rotation_ensemble_mask
 
 
 @torch.no_grad()
-def ensemble_ap(net: torch.nn.Module, dataset: object, rotations: torch.Tensor) -> float:
+def ensemble_ap(
+    net: torch.nn.Module, dataset: object, rotations: torch.Tensor, run_config: DictConfig
+) -> float:
     """Segmentation AP (percent) of ``net`` on ``dataset`` with the masks averaged over the
-    unrotated pass and ``rotations`` (R, 3, 3)."""
-    metric = SegmentationMetrics()
+    unrotated pass and ``rotations`` (R, 3, 3), scored as the run scores it (its metric
+    options and mask post-process)."""
+    metric = SegmentationMetrics(
+        ignore_npoint_thresh=run_config.dataset.scale.ignore_npoint_thresh,
+        **run_config.get("metrics", {}),
+    )
+    postprocess = instantiate(run_config.postprocess) if run_config.get("postprocess") else None
     for batch in DataLoader(dataset, batch_size=8):
         masks = net(batch["pc1"], batch["pc2"])["masks1"]
         masks = rotation_ensemble_masks(net, batch["pc1"], batch["pc2"], masks, rotations)
+        if postprocess is not None:
+            masks = postprocess(batch["pc1"], masks)
         metric.update(masks, batch["segm1"], list(batch["scene"]),
                       frame_index=batch["pair_index"], partner_labels=batch["segm2"])
     return 100 * float(metric.compute()["AP"])
@@ -52,6 +63,7 @@ def main() -> None:
     if not checkpoints:
         parser.error(f"no epoch_*.ckpt under {args.run_dir / 'checkpoints'}")
     torch.set_num_threads(args.threads)
+    run_config = OmegaConf.load(args.run_dir / ".hydra" / "config.yaml")
     splits = {split: run_dataset(args.run_dir, split, args.root_dir) for split in ("val", "test")}
     table: dict[int, dict[tuple[str, int], float]] = {}
     for path in checkpoints:
@@ -60,7 +72,7 @@ def main() -> None:
         for count in args.rotations:
             rotations = ensemble_rotations(count, args.seed)
             for split, dataset in splits.items():
-                row[(split, count)] = ensemble_ap(net, dataset, rotations)
+                row[(split, count)] = ensemble_ap(net, dataset, rotations, run_config)
         table[len(table)] = row
         print(path.name, " ".join(f"{s} R{c}: {v:.1f}" for (s, c), v in row.items()), flush=True)
     for count in args.rotations:

@@ -59,3 +59,21 @@ def test_centrally_symmetric_cloud_gives_zeros():
 def test_bad_shape_is_refused():
     with pytest.raises(ValueError, match=r"\(B, N, 3\)"):
         handedness_coordinates(torch.zeros(10, 3))
+
+
+def test_two_mirror_planes_give_zeros_not_noise():
+    # a cloud symmetric across x = 0 and y = 0: the moment vectors are parallel (along z)
+    quarter = _cloud(4, n=60)[:1].abs()
+    half = torch.cat([quarter, quarter * torch.tensor([-1.0, 1.0, 1.0], dtype=torch.float64)], 1)
+    both = torch.cat([half, half * torch.tensor([1.0, -1.0, 1.0], dtype=torch.float64)], 1)
+    noisy = both + 1e-7 * torch.randn(both.shape, generator=torch.Generator().manual_seed(5),
+                                      dtype=torch.float64)
+    assert handedness_coordinates(noisy).abs().max() == 0
+
+
+def test_autocast_leaves_the_coordinates_alone():
+    points = _cloud(6).float()
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        inside = handedness_coordinates(points)
+    assert inside.dtype == torch.float32
+    assert torch.allclose(inside, handedness_coordinates(points))

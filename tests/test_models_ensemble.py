@@ -84,3 +84,14 @@ def test_eval_rotations_reach_the_module(tmp_path):
     assert module.rotation_ensemble.shape == (3, 3, 3)
     module = instantiate(compose_config([], tmp_path).model.module)
     assert module.rotation_ensemble.shape == (0, 3, 3)
+
+
+def test_alignment_and_rotation_survive_bf16_autocast():
+    """Validation under ``precision: bf16-mixed`` (trainer=gpu) runs inside autocast."""
+    net = _InvariantPermutingNet()
+    pc1, pc2 = (c.float() for c in _clouds(64))
+    reference = net(pc1, pc2)["masks1"]
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        out = rotation_ensemble_masks(net, pc1, pc2, reference, ensemble_rotations(3))
+    assert out.dtype == torch.float32
+    assert torch.allclose(out, reference, atol=1e-5)

@@ -104,7 +104,7 @@ def test_tiny_unsupervised_run_lowers_the_loss_and_raises_ap(tmp_path):
     assert trained["RI"] > untrained["RI"] + 0.05, before_after
 
 
-def test_eval_tests_a_checkpoint(tiny_run, tmp_path):
+def test_eval_tests_a_checkpoint(tiny_run, tmp_path, monkeypatch):
     data = tiny_run.parent / "articulated"
     ckpt = tiny_run / "checkpoints" / "last.ckpt"
     cfg = compose_config(
@@ -116,13 +116,24 @@ def test_eval_tests_a_checkpoint(tiny_run, tmp_path):
         pytest.approx(results)
     )
     assert 0.0 <= results["AP"] <= 1.0 and results["EPE3D"] > 0
-    # the rotation ensemble changes the masks that are scored, not the motions
+    # the rotation ensemble: the scored masks come from it (3 rotated passes), the motions not
+    from multibody.training import module as module_code
+
+    calls = []
+
+    def spy(net, pc1, pc2, masks, rotations):
+        calls.append(len(rotations))
+        return ensemble_masks(net, pc1, pc2, masks, rotations)
+
+    ensemble_masks = module_code.rotation_ensemble_masks
+    monkeypatch.setattr(module_code, "rotation_ensemble_masks", spy)
     cfg = compose_config(
         [f"ckpt_path={ckpt}", f"dataset.datamodule.root={data}", "model.module.eval_rotations=4",
          *EVAL_FAST], tmp_path / "ensemble", "eval", data_dir=data,
     )  # fmt: skip
     ensemble = run_eval(cfg)
-    assert ensemble["RI"] != pytest.approx(results["RI"])
+    assert calls and set(calls) == {3}
+    assert 0.0 <= ensemble["AP"] <= 1.0
     assert ensemble["EPE3D"] == pytest.approx(results["EPE3D"])
 
 

@@ -31,8 +31,9 @@ module:
   seg_metric_options: ${metrics}
   # what the segmentation metrics score: the slots, or a post-process of them (conf/postprocess)
   mask_postprocess: ${postprocess}
-  # validation and test score the masks averaged over this many rotated copies of each pair
-  # (1 = the network's own pass; multibody.models.ensemble): the EPN is exactly invariant only
-  # under its 60 anchors. The rotations are drawn once with eval_rotation_seed.
+  # validation and test score the masks averaged over this many passes of each pair: the
+  # unrotated one and eval_rotations - 1 rotated copies, drawn once with eval_rotation_seed
+  # (1 = the network's own pass; multibody.models.ensemble). The EPN is exactly invariant only
+  # under its 60 anchors (docs/findings.md, session 13: +0.9 test AP, opt in).
   eval_rotations: 1
   eval_rotation_seed: 0

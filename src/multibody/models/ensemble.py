@@ -32,7 +32,9 @@ def align_slots(reference: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
     if masks.shape != reference.shape or masks.ndim != 3:
         raise ValueError(f"align_slots: need two (B, N, S) masks of one shape, got "
                          f"{tuple(reference.shape)} and {tuple(masks.shape)}")  # fmt: skip
-    overlap = (reference.transpose(1, 2) @ masks).detach().cpu().numpy()  # (B, S, S)
+    with torch.autocast(masks.device.type, enabled=False):
+        overlap = reference.float().transpose(1, 2) @ masks.float()  # (B, S, S)
+    overlap = overlap.detach().cpu().numpy()
     order = torch.stack(
         [torch.as_tensor(linear_sum_assignment(-o)[1]) for o in overlap]
     ).to(masks.device)  # (B, S): reference slot s <- masks slot order[b, s]
@@ -51,9 +53,12 @@ def rotation_ensemble_masks(
     pc1, pc2 (B, N, 3) rotated by each of ``rotations`` (R, 3, 3).
 
     ``masks``: the unrotated pass's frame-1 masks, the reference that slots are matched to.
+    The points are rotated outside any autocast region, so every pass sees them at their dtype.
     """
     total = masks.clone()
     for rot in rotations.to(pc1):
-        rotated = net(pc1 @ rot.T, pc2 @ rot.T)["masks1"]
-        total += align_slots(masks, rotated)
+        with torch.autocast(pc1.device.type, enabled=False):
+            turned1, turned2 = pc1 @ rot.T, pc2 @ rot.T
+        rotated = net(turned1, turned2)["masks1"]
+        total += align_slots(masks, rotated).to(total.dtype)
     return total / (len(rotations) + 1)

@@ -261,7 +261,8 @@ class UnsupervisedLoss(nn.Module):
         ce = rotation_classification_loss(out["rot_logits"], rot_k, out["masks1"])
         smooth_weight = self.smoothness_weight(samples)
         usage = 0.5 * (slot_usage_entropy(out["masks1"]) + slot_usage_entropy(out["masks2"]))
-        usage_weight = self.usage_weight if smooth_weight > 0 else 0.0
+        started = samples is None or samples >= self.smooth_start_samples
+        usage_weight = self.usage_weight if started else 0.0
         total = (
             self.seg_weight * seg
             + smooth_weight * smooth

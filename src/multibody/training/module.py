@@ -54,8 +54,8 @@ class MultibodyModule(L.LightningModule):
         # metrics score, e.g. multibody.geometry.split_disconnected_slots; motion and flow
         # keep the network's S slots, which the motion head's (R, t) belong to
         self.mask_postprocess = mask_postprocess
-        # the segmentation that validation and test score: the masks averaged over this many
-        # rotated copies of each pair (1: the network's own; multibody.models.ensemble)
+        # the segmentation that validation and test score: the masks averaged over the unrotated
+        # pass and eval_rotations - 1 rotated copies of each pair (multibody.models.ensemble)
         self.register_buffer(
             "rotation_ensemble", ensemble_rotations(eval_rotations, eval_rotation_seed),
             persistent=False,
