@@ -79,11 +79,11 @@ def parts_found(points: np.ndarray, segm: np.ndarray, hard: np.ndarray) -> list[
 
 def segment_kinds(segm: np.ndarray, hard: np.ndarray, sliver: int = 20) -> list[str]:
     """tp | sliver | piece | mixture of each predicted segment (hard label) of one frame."""
-    kinds = []
+    kinds, parts = [], [segm == label for label in np.unique(segm)]
     for slot in np.unique(hard):
         seg = hard == slot
-        overlap = np.array([(seg & (segm == label)).sum() for label in np.unique(segm)])
-        union = np.array([(seg | (segm == label)).sum() for label in np.unique(segm)])
+        overlap = np.array([(seg & part).sum() for part in parts])
+        union = np.array([(seg | part).sum() for part in parts])
         if (overlap / union).max() >= 0.5:
             kinds.append("tp")
         elif seg.sum() < sliver:

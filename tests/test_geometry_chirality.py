@@ -4,14 +4,9 @@ import pytest
 import torch
 
 from multibody.geometry.chirality import handedness_coordinates
+from tests.test_models_heads import _random_rotation
 
 MIRROR = torch.diag(torch.tensor([-1.0, 1.0, 1.0], dtype=torch.float64))
-
-
-def _rotation(seed):
-    gen = torch.Generator().manual_seed(seed)
-    q, _ = torch.linalg.qr(torch.randn(3, 3, generator=gen, dtype=torch.float64))
-    return q * torch.det(q).sign()
 
 
 def _cloud(seed, n=200):
@@ -26,15 +21,16 @@ def test_invariant_to_rotations_and_translations():
     coords = handedness_coordinates(points)
     assert coords.shape == (2, 200, 2)
     assert coords.abs().mean() > 0.1  # not the zero fallback
+    shift = torch.tensor([0.3, -2.0, 5.0], dtype=torch.float64)
     for seed in range(3):
-        moved = points @ _rotation(seed).T + torch.tensor([0.3, -2.0, 5.0], dtype=torch.float64)
+        moved = points @ _random_rotation(seed).T + shift
         assert torch.allclose(handedness_coordinates(moved), coords, atol=1e-10)
 
 
 def test_odd_under_reflection():
     points = _cloud(1)
     for seed in range(2):
-        reflection = _rotation(seed) @ MIRROR
+        reflection = _random_rotation(seed) @ MIRROR
         assert torch.allclose(handedness_coordinates(points @ reflection.T),
                               -handedness_coordinates(points), atol=1e-10)
 

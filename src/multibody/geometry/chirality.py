@@ -40,8 +40,8 @@ def handedness_coordinates(
     with torch.autocast(points.device.type, enabled=False):
         centred = points.double() - points.double().mean(dim=1, keepdim=True)
         sq = centred.pow(2).sum(dim=-1, keepdim=True)  # (B, N, 1)
-        q = centred / sq.mean(dim=1, keepdim=True).sqrt().clamp_min(eps)
-        sq = q.pow(2).sum(dim=-1, keepdim=True)
+        mean_sq = sq.mean(dim=1, keepdim=True).clamp_min(eps**2)
+        q, sq = centred / mean_sq.sqrt(), sq / mean_sq  # |q|^2 from |p - mean|^2
         m3 = (sq * q).mean(dim=1)  # (B, 3)
         m5 = (sq.pow(2) * q).mean(dim=1)
         cm3 = (q.transpose(1, 2) @ (q @ m3.unsqueeze(-1))).squeeze(-1) / q.shape[1]  # C m3
