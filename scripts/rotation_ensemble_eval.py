@@ -38,8 +38,9 @@ def ensemble_ap(
     )
     postprocess = instantiate(run_config.postprocess) if run_config.get("postprocess") else None
     for batch in DataLoader(dataset, batch_size=8):
-        masks = net(batch["pc1"], batch["pc2"])["masks1"]
-        masks = rotation_ensemble_masks(net, batch["pc1"], batch["pc2"], masks, rotations)
+        out = net(batch["pc1"], batch["pc2"])
+        masks, _ = rotation_ensemble_masks(net, batch["pc1"], batch["pc2"], out["masks1"],
+                                           out["masks2"], rotations)
         if postprocess is not None:
             masks = postprocess(batch["pc1"], masks)
         metric.update(masks, batch["segm1"], list(batch["scene"]),

@@ -103,3 +103,23 @@ def test_import_multibody_stays_light():
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "True"
+
+
+def test_rotation_ensemble_averages_the_masks_and_keeps_the_motions(segmenter):
+    ensemble = Segmenter(segmenter.net, segmenter.scale, rotations=4, rotation_seed=3)
+    assert ensemble.rotations.shape == (3, 3, 3)
+    pc1, pc2 = clouds()
+    single, averaged = segmenter.segment(pc1, pc2), ensemble.segment(pc1, pc2)
+    for key in ("rot", "trans"):
+        np.testing.assert_array_equal(averaged[key], single[key])
+    for key in ("masks1", "masks2"):
+        np.testing.assert_allclose(averaged[key].sum(-1), 1.0, atol=1e-5)
+        # the tiny network is not invariant off its anchors: the average differs
+        assert np.abs(averaged[key] - single[key]).max() > 1e-4
+        np.testing.assert_array_equal(averaged[key.replace("masks", "labels")],
+                                      averaged[key].argmax(-1))
+    np.testing.assert_allclose(
+        averaged["flow"],
+        reference_flow(pc1, averaged["masks1"], averaged["rot"], averaged["trans"]),
+        atol=1e-5,
+    )

@@ -50,17 +50,22 @@ class _InvariantPermutingNet(nn.Module):
         radius = (pc1 - pc1.mean(1, keepdim=True)).norm(dim=-1, keepdim=True)
         masks = (radius * torch.arange(1.0, 5.0) * 4).sin().mul(4).softmax(-1)
         self.calls += 1
-        return {"masks1": masks.roll(self.calls, dims=-1)}
+        # frame 2's slots: frame 1's in reverse order, permuted by the same roll
+        return {"masks1": masks.roll(self.calls, dims=-1),
+                "masks2": masks.flip(-1).roll(self.calls, dims=-1)}
 
 
 def test_an_invariant_net_keeps_its_masks_whatever_the_slot_order():
     net = _InvariantPermutingNet()
     pc1, pc2 = _clouds(64)
     pc1, pc2 = pc1.float(), pc2.float()
-    reference = net(pc1, pc2)["masks1"]
-    out = rotation_ensemble_masks(net, pc1, pc2, reference, ensemble_rotations(6))
+    reference = net(pc1, pc2)
+    out1, out2 = rotation_ensemble_masks(net, pc1, pc2, reference["masks1"],
+                                         reference["masks2"], ensemble_rotations(6))
     assert net.calls == 6
-    assert torch.allclose(out, reference, atol=1e-5)
+    assert torch.allclose(out1, reference["masks1"], atol=1e-5)
+    # frame 2 is permuted by frame 1's match: its slots stay the same parts
+    assert torch.allclose(out2, reference["masks2"], atol=1e-5)
 
 
 def test_the_ensemble_moves_less_under_a_rotation_than_one_pass():
@@ -69,10 +74,12 @@ def test_the_ensemble_moves_less_under_a_rotation_than_one_pass():
     rotations = ensemble_rotations(8, seed=1).double()
     rot = _random_rotation(7)
     with torch.no_grad():
-        single, turned = net(pc1, pc2)["masks1"], net(pc1 @ rot.T, pc2 @ rot.T)["masks1"]
-        ens = rotation_ensemble_masks(net, pc1, pc2, single, rotations)
-        ens_turned = rotation_ensemble_masks(net, pc1 @ rot.T, pc2 @ rot.T, turned, rotations)
-    one_pass = (turned - single).abs().mean()
+        single, turned = net(pc1, pc2), net(pc1 @ rot.T, pc2 @ rot.T)
+        ens, _ = rotation_ensemble_masks(net, pc1, pc2, single["masks1"], single["masks2"],
+                                         rotations)
+        ens_turned, _ = rotation_ensemble_masks(net, pc1 @ rot.T, pc2 @ rot.T, turned["masks1"],
+                                                turned["masks2"], rotations)
+    one_pass = (turned["masks1"] - single["masks1"]).abs().mean()
     assert one_pass > 1e-3  # the network alone is not invariant to this rotation
     assert (ens_turned - ens).abs().mean() < 0.7 * one_pass
 
@@ -90,8 +97,9 @@ def test_alignment_and_rotation_survive_bf16_autocast():
     """Validation under ``precision: bf16-mixed`` (trainer=gpu) runs inside autocast."""
     net = _InvariantPermutingNet()
     pc1, pc2 = (c.float() for c in _clouds(64))
-    reference = net(pc1, pc2)["masks1"]
+    reference = net(pc1, pc2)
     with torch.autocast("cpu", dtype=torch.bfloat16):
-        out = rotation_ensemble_masks(net, pc1, pc2, reference, ensemble_rotations(3))
+        out, _ = rotation_ensemble_masks(net, pc1, pc2, reference["masks1"],
+                                         reference["masks2"], ensemble_rotations(3))
     assert out.dtype == torch.float32
-    assert torch.allclose(out, reference, atol=1e-5)
+    assert torch.allclose(out, reference["masks1"], atol=1e-5)

@@ -121,9 +121,9 @@ def test_eval_tests_a_checkpoint(tiny_run, tmp_path, monkeypatch):
 
     calls = []
 
-    def spy(net, pc1, pc2, masks, rotations):
+    def spy(net, pc1, pc2, masks1, masks2, rotations):
         calls.append(len(rotations))
-        return ensemble_masks(net, pc1, pc2, masks, rotations)
+        return ensemble_masks(net, pc1, pc2, masks1, masks2, rotations)
 
     ensemble_masks = module_code.rotation_ensemble_masks
     monkeypatch.setattr(module_code, "rotation_ensemble_masks", spy)

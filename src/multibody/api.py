@@ -17,6 +17,7 @@ from torch import nn
 
 from multibody.export import load_network
 from multibody.geometry.rotations import rigid_flow
+from multibody.models.ensemble import ensemble_rotations, rotation_ensemble_masks
 
 #: the network normalises features over each cloud, which needs two points at least
 MIN_POINTS = 2
@@ -63,7 +64,10 @@ class Segmenter:
     """A trained network wrapped for numpy inference (eval mode, no gradients).
 
     ``scale`` is the ``dataset.scale`` of the training run: inputs should be normalised like
-    that data (and ideally hold ``scale["num_points"]`` points).
+    that data (and ideally hold ``scale["num_points"]`` points). ``rotations`` > 1 averages the
+    masks over the unrotated pass and ``rotations - 1`` rotated copies of each pair (drawn once
+    with ``rotation_seed``), as ``model.module.eval_rotations`` does in validation and test
+    (``multibody.models.ensemble``); the part motions stay those of the unrotated pass.
     """
 
     def __init__(
@@ -71,10 +75,13 @@ class Segmenter:
         net: nn.Module,
         scale: dict[str, Any] | None = None,
         device: str | torch.device = "cpu",
+        rotations: int = 1,
+        rotation_seed: int = 0,
     ) -> None:
         self.device = torch.device(device)
         self.net = net.to(self.device).eval()
         self.scale = dict(scale or {})
+        self.rotations = ensemble_rotations(rotations, rotation_seed).to(self.device)
 
     @torch.no_grad()
     def segment(self, pc1: Any, pc2: Any) -> dict[str, np.ndarray]:
@@ -91,22 +98,33 @@ class Segmenter:
         p1 = torch.from_numpy(a).to(self.device)
         p2 = torch.from_numpy(b).to(self.device)
         out = self.net(p1, p2)
+        masks1, masks2 = out["masks1"], out["masks2"]
+        if len(self.rotations):
+            masks1, masks2 = rotation_ensemble_masks(self.net, p1, p2, masks1, masks2,
+                                                     self.rotations)
         result = {
-            "masks1": out["masks1"],
-            "masks2": out["masks2"],
-            "labels1": out["masks1"].argmax(-1),
-            "labels2": out["masks2"].argmax(-1),
+            "masks1": masks1,
+            "masks2": masks2,
+            "labels1": masks1.argmax(-1),
+            "labels2": masks2.argmax(-1),
             "rot": out["rot"],
             "trans": out["trans"],
-            "flow": rigid_flow(p1, out["masks1"], out["rot"], out["trans"]),
+            "flow": rigid_flow(p1, masks1, out["rot"], out["trans"]),
         }
         return {k: (v[0] if unbatched else v).cpu().numpy() for k, v in result.items()}
 
-def load(path: str | Path, device: str | torch.device = "cpu", which: str = "best") -> Segmenter:
+def load(
+    path: str | Path,
+    device: str | torch.device = "cpu",
+    which: str = "best",
+    rotations: int = 1,
+    rotation_seed: int = 0,
+) -> Segmenter:
     """A :class:`Segmenter` from an export file (``.pt``), a train.py checkpoint or a run dir.
 
     ``which`` picks the ``best``, ``last`` or ``tested`` checkpoint of a run directory
-    (:func:`multibody.export.resolve_checkpoint`).
+    (:func:`multibody.export.resolve_checkpoint`); ``rotations`` and ``rotation_seed`` set the
+    Segmenter's rotation ensemble.
     """
     net, scale = load_network(path, which)
-    return Segmenter(net, scale, device)
+    return Segmenter(net, scale, device, rotations, rotation_seed)

@@ -26,19 +26,28 @@ def ensemble_rotations(count: int, seed: int = 0) -> torch.Tensor:
     return random_rotation((count - 1,), torch.Generator().manual_seed(seed))
 
 
-def align_slots(reference: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
-    """``masks`` (B, N, S) with each cloud's slots permuted to overlap ``reference``
-    (B, N, S) most: slot s of the result is the slot that the assignment pairs with s."""
+def slot_order(reference: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
+    """(B, S) int64: for each cloud, the slot of ``masks`` (B, N, S) that the Hungarian
+    assignment on the soft overlaps pairs with each slot of ``reference`` (B, N, S)."""
     if masks.shape != reference.shape or masks.ndim != 3:
         raise ValueError(f"align_slots: need two (B, N, S) masks of one shape, got "
                          f"{tuple(reference.shape)} and {tuple(masks.shape)}")  # fmt: skip
     with torch.autocast(masks.device.type, enabled=False):
         overlap = reference.float().transpose(1, 2) @ masks.float()  # (B, S, S)
     overlap = overlap.detach().cpu().numpy()
-    order = torch.stack(
+    return torch.stack(
         [torch.as_tensor(linear_sum_assignment(-o)[1]) for o in overlap]
-    ).to(masks.device)  # (B, S): reference slot s <- masks slot order[b, s]
+    ).to(masks.device)
+
+
+def _reorder(masks: torch.Tensor, order: torch.Tensor) -> torch.Tensor:
     return masks.gather(2, order[:, None, :].expand_as(masks))
+
+
+def align_slots(reference: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
+    """``masks`` (B, N, S) with each cloud's slots permuted to overlap ``reference``
+    (B, N, S) most: slot s of the result is the slot that the assignment pairs with s."""
+    return _reorder(masks, slot_order(reference, masks))
 
 
 @torch.no_grad()
@@ -46,19 +55,25 @@ def rotation_ensemble_masks(
     net: nn.Module,
     pc1: torch.Tensor,
     pc2: torch.Tensor,
-    masks: torch.Tensor,
+    masks1: torch.Tensor,
+    masks2: torch.Tensor,
     rotations: torch.Tensor,
-) -> torch.Tensor:
-    """Frame-1 masks (B, N, S) averaged over the unrotated pass and the passes of the pair
-    pc1, pc2 (B, N, 3) rotated by each of ``rotations`` (R, 3, 3).
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Masks of both frames (B, N, S) averaged over the unrotated pass and the passes of the
+    pair pc1, pc2 (B, N, 3) rotated by each of ``rotations`` (R, 3, 3).
 
-    ``masks``: the unrotated pass's frame-1 masks, the reference that slots are matched to.
-    The points are rotated outside any autocast region, so every pass sees them at their dtype.
+    ``masks1``, ``masks2``: the unrotated pass's masks. Each rotated pass's slots are matched
+    to ``masks1`` by frame 1 and permuted alike in both frames, so a slot stays one part in
+    both, as in a single pass. The points are rotated outside any autocast region, so every
+    pass sees them at their dtype.
     """
-    total = masks.clone()
+    total1, total2 = masks1.clone(), masks2.clone()
     for rot in rotations.to(pc1):
         with torch.autocast(pc1.device.type, enabled=False):
             turned1, turned2 = pc1 @ rot.T, pc2 @ rot.T
-        rotated = net(turned1, turned2)["masks1"]
-        total += align_slots(masks, rotated).to(total.dtype)
-    return total / (len(rotations) + 1)
+        rotated = net(turned1, turned2)
+        order = slot_order(masks1, rotated["masks1"])
+        total1 += _reorder(rotated["masks1"], order).to(total1.dtype)
+        total2 += _reorder(rotated["masks2"], order).to(total2.dtype)
+    members = len(rotations) + 1
+    return total1 / members, total2 / members

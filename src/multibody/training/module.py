@@ -199,8 +199,8 @@ class MultibodyModule(L.LightningModule):
         if seg:
             masks = out["masks1"]
             if len(self.rotation_ensemble):
-                masks = rotation_ensemble_masks(self.net, batch["pc1"], batch["pc2"], masks,
-                                                self.rotation_ensemble)
+                masks, _ = rotation_ensemble_masks(self.net, batch["pc1"], batch["pc2"], masks,
+                                                   out["masks2"], self.rotation_ensemble)
             if self.mask_postprocess is not None:
                 masks = self.mask_postprocess(batch["pc1"], masks)
             self.metrics[f"{split}_seg"].update(
