@@ -68,6 +68,29 @@ def test_an_invariant_net_keeps_its_masks_whatever_the_slot_order():
     assert torch.allclose(out2, reference["masks2"], atol=1e-5)
 
 
+class _FrameOneRollingNet(_InvariantPermutingNet):
+    """Frame 1's slots rolled on every call, frame 2's never: frame 2 must follow frame 1's
+    match (a slot is one part in both frames), not a match of its own."""
+
+    def forward(self, pc1, pc2):
+        out = super().forward(pc1, pc2)
+        return {"masks1": out["masks1"], "masks2": out["masks2"].roll(-self.calls, dims=-1)}
+
+
+def test_frame_two_is_permuted_by_frame_one_s_match():
+    net = _FrameOneRollingNet()
+    pc1, pc2 = (c.float() for c in _clouds(64))
+    reference = net(pc1, pc2)
+    fixed = reference["masks2"]
+    _, out2 = rotation_ensemble_masks(net, pc1, pc2, reference["masks1"], fixed,
+                                      ensemble_rotations(4))
+    # pass c (1 = the reference) rolled frame 1 by c, so its slot s is the reference's s - 1 + c
+    # and frame 2 is read in that order: fixed.roll(1 - c)
+    expected = torch.stack([fixed.roll(1 - c, dims=-1) for c in range(1, 5)]).mean(0)
+    assert torch.allclose(out2, expected, atol=1e-6)
+    assert not torch.allclose(out2, fixed, atol=1e-3)
+
+
 def test_the_ensemble_moves_less_under_a_rotation_than_one_pass():
     net = _net(handedness=False)
     pc1, pc2 = _clouds()

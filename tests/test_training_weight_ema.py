@@ -21,6 +21,7 @@ class ToyModule(L.LightningModule):
         self.net = torch.nn.Linear(3, 2)
         self.ema = ema
         self.trained: list[torch.Tensor] = []
+        self.averages: list[torch.Tensor | None] = []
         self.stepped_from: list[torch.Tensor] = []
         self.tested: list[torch.Tensor] = []
         self.validated: list[tuple[torch.Tensor, torch.Tensor]] = []
@@ -31,7 +32,10 @@ class ToyModule(L.LightningModule):
         return torch.nn.functional.mse_loss(self.net(x), y)
 
     def on_train_batch_end(self, outputs, batch, batch_idx) -> None:
+        # Lightning runs the callbacks' hook first: this sees the step's update
         self.trained.append(self.net.weight.detach().clone())
+        average = self.ema.average
+        self.averages.append(None if average is None else average["weight"].clone())
 
     def validation_step(self, batch, batch_idx):
         self.validated.append(
@@ -51,26 +55,34 @@ def loader() -> DataLoader:
     return DataLoader(TensorDataset(x, x[:, :2] * 2.0 + 1.0), batch_size=4)
 
 
-def fit(tmp_path, ema: WeightEMA, epochs: int = 2, ckpt_path=None) -> tuple[ToyModule, L.Trainer]:
+def fit(
+    tmp_path, ema: WeightEMA, epochs: int = 2, ckpt_path=None, precision: str = "32-true"
+) -> tuple[ToyModule, L.Trainer]:
     module = ToyModule(ema)
     trainer = L.Trainer(
         max_epochs=epochs, default_root_dir=tmp_path, callbacks=[ema], logger=False,
         enable_progress_bar=False, enable_model_summary=False, num_sanity_val_steps=0,
+        precision=precision,
     )
     trainer.fit(module, loader(), loader(), ckpt_path=ckpt_path)
     return module, trainer
 
 
 def test_average_follows_the_warmed_up_formula_and_is_the_model_after_fit(tmp_path):
-    decay = 0.7
-    module, _ = fit(tmp_path, WeightEMA(decay=decay, start_step=2))
-    expected = module.trained[1]
-    for n, weight in enumerate(module.trained[2:]):
+    decay, start = 0.7, 2
+    module, _ = fit(tmp_path, WeightEMA(decay=decay, start_step=start))
+    # nothing before step start + 1, then exactly that step's weights, then the recursion
+    assert module.averages[:start] == [None] * start
+    expected = module.trained[start]
+    torch.testing.assert_close(module.averages[start], expected, rtol=0, atol=0)
+    for n, (weight, average) in enumerate(
+        zip(module.trained[start + 1:], module.averages[start + 1:], strict=True), start=1
+    ):
         step = min(decay, (1 + n) / (10 + n))
         expected = step * expected + (1 - step) * weight
-    torch.testing.assert_close(module.ema.average["weight"], expected)
-    torch.testing.assert_close(module.net.weight.detach(), expected)
-    assert module.ema.updates == len(module.trained) - 2
+        torch.testing.assert_close(average, expected, rtol=1e-6, atol=1e-7)
+    torch.testing.assert_close(module.net.weight.detach(), expected, rtol=1e-6, atol=1e-7)
+    assert module.ema.updates == len(module.trained) - start
     # the average trails the weights: it is not just the last step's
     assert not torch.allclose(expected, module.trained[-1])
 
@@ -111,6 +123,45 @@ def test_checkpoints_hold_the_average_and_a_resumed_run_continues_both(tmp_path)
     assert resumed.ema.updates == straight.ema.updates
 
 
+def test_a_resumed_run_follows_the_module_to_its_precision(tmp_path):
+    """The checkpoint is restored before the strategy converts the module (here to float64)."""
+    ema = WeightEMA(decay=0.9)
+    _, trainer = fit(tmp_path, ema, epochs=1, precision="64-true")
+    path = tmp_path / "double.ckpt"
+    trainer.save_checkpoint(path)
+    resumed, _ = fit(tmp_path / "resumed", WeightEMA(decay=0.9), epochs=2, ckpt_path=path,
+                     precision="64-true")
+    straight, _ = fit(tmp_path / "straight", WeightEMA(decay=0.9), precision="64-true")
+    assert resumed.ema.average["weight"].dtype == torch.float64
+    torch.testing.assert_close(resumed.ema.average["weight"], straight.ema.average["weight"])
+
+
+def test_a_second_fit_continues_from_the_current_weights_not_the_average(tmp_path):
+    ema = WeightEMA(decay=0.9)
+    module, _ = fit(tmp_path, ema, epochs=1)
+    first_steps = len(module.trained)
+    holding = module.net.weight.detach().clone()  # the average, after the first fit
+    trainer = L.Trainer(max_epochs=1, default_root_dir=tmp_path / "again", callbacks=[ema],
+                        logger=False, enable_progress_bar=False, enable_model_summary=False,
+                        num_sanity_val_steps=0)
+    trainer.fit(module, loader(), loader())
+    torch.testing.assert_close(module.stepped_from[first_steps], module.trained[first_steps - 1])
+    assert not torch.allclose(module.stepped_from[first_steps], holding)
+
+
+def test_a_module_without_a_network_is_refused_at_fit(tmp_path):
+    class Bare(ToyModule):
+        def __init__(self):
+            super().__init__(WeightEMA())
+            self.layer = self.net
+            del self.net
+
+    trainer = L.Trainer(max_epochs=1, default_root_dir=tmp_path, callbacks=[WeightEMA()],
+                        logger=False, enable_progress_bar=False, enable_model_summary=False)
+    with pytest.raises(TypeError, match="WeightEMA averages the weights of pl_module.net"):
+        trainer.fit(Bare(), loader())
+
+
 @pytest.mark.parametrize("kwargs", [{"decay": 1.0}, {"decay": -0.1}, {"start_step": -1}])
 def test_bad_arguments_are_rejected(kwargs):
     with pytest.raises(ValueError, match="WeightEMA"):
@@ -126,10 +177,12 @@ def test_config_adds_the_callback_to_the_defaults(tmp_path):
 
 def test_a_train_py_run_with_the_callback_saves_and_tests_the_average(tmp_path):
     out = train_tiny(tmp_path, make_data(tmp_path),
-                     (*NO_LOGGER, "callbacks=[default,weight_ema]", "test=true"))
+                     (*NO_LOGGER, "callbacks=[default,weight_ema]", "test=true",
+                      "trainer.limit_train_batches=3"))
     saved = torch.load(out / "checkpoints" / "last.ckpt", weights_only=False)
     current = saved[CHECKPOINT_KEY]["current"]
+    assert saved[CHECKPOINT_KEY]["updates"] == 3
     assert current.keys() == {k[len("net."):] for k in saved["state_dict"] if k.startswith("net.")}
-    # one update of weight 1 - 1/10 towards the stepped weights: the average is not them
+    # the average of three steps' weights is not the last step's
     assert any(not torch.equal(saved["state_dict"][f"net.{k}"], v) for k, v in current.items())
     assert (out / "metrics.json").exists()

@@ -14,14 +14,16 @@ CHECKPOINT_KEY = "weight_ema"
 class WeightEMA(L.Callback):
     """Evaluates and checkpoints an exponential moving average of ``pl_module.net``'s parameters.
 
-    After every optimizer step from ``start_step`` on, ``average <- d average + (1 - d) theta``
-    with ``d = min(decay, (1 + n) / (10 + n))`` for the n-th update, so the first averages are
-    not dominated by the initial weights. Training (the optimizer, the online flow update and the
-    consensus, which read the network during steps) runs on the current weights ``theta``;
-    validation runs on the average, so checkpoint selection sees it, and every checkpoint's
-    ``state_dict`` holds the average (what ``trainer.test``, ``eval.py`` and
-    ``multibody.load`` read), with ``theta`` and the update count under ``"weight_ema"`` so a
-    resumed run continues both. After fit the module holds the average.
+    The average starts as the weights after optimizer step ``start_step + 1``; after each later
+    step, ``average <- d average + (1 - d) theta`` with ``d = min(decay, (1 + n) / (10 + n))``
+    for the n-th update, so the first averages are not dominated by the early weights. Training
+    (the optimizer, the online flow update and the consensus, which read the network during
+    steps) runs on the current weights ``theta``; validation runs on the average once there is
+    one, so checkpoint selection sees it, and the ``state_dict`` of every checkpoint that
+    Lightning writes with callback state (not ``save_weights_only`` ones) holds the average
+    (what ``trainer.test``, ``eval.py`` and ``multibody.load`` read), with ``theta`` and the
+    update count under ``"weight_ema"`` so that a resumed run continues both. After fit the
+    module holds the average.
 
     Only parameters are averaged: the network's buffers are fixed tables (anchors, kernels) and
     the module's flow memory is training state, not weights.
@@ -64,9 +66,20 @@ class WeightEMA(L.Callback):
         self._copy_into(pl_module, self._stashed)
         self._stashed = None
 
+    def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
+        if stage == "fit" and not isinstance(getattr(pl_module, "net", None), torch.nn.Module):
+            raise TypeError(
+                f"WeightEMA averages the weights of pl_module.net, and "
+                f"{type(pl_module).__name__} has no network there"
+            )
+
     def on_fit_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        if self.average is None:
-            self.average = self._current(pl_module)
+        # a second fit with this callback continues from the current weights, not the average
+        self._release_average(pl_module)
+        if self.average is not None:
+            # restored before the strategy moved (or converted) the module: follow it
+            params = self._parameters(pl_module)
+            self.average = {name: value.to(params[name]) for name, value in self.average.items()}
 
     def on_train_batch_end(
         self, trainer: L.Trainer, pl_module: L.LightningModule, outputs: Any, batch: Any,
@@ -74,13 +87,16 @@ class WeightEMA(L.Callback):
     ) -> None:
         # once per optimizer step (a step can span several batches with gradient accumulation)
         step = trainer.global_step
-        if self.average is None or step <= self.start_step or step == self._last_step:
+        if step <= self.start_step or step == self._last_step:
             return
         self._last_step = step
-        weight = min(self.decay, (1 + self.updates) / (10 + self.updates))
-        with torch.no_grad():
-            for name, param in self._parameters(pl_module).items():
-                self.average[name].lerp_(param.detach(), 1.0 - weight)
+        if self.average is None:
+            self.average = self._current(pl_module)
+        else:
+            weight = min(self.decay, (1 + self.updates) / (10 + self.updates))
+            with torch.no_grad():
+                for name, param in self._parameters(pl_module).items():
+                    self.average[name].lerp_(param.detach(), 1.0 - weight)
         self.updates += 1
 
     def on_validation_epoch_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
@@ -116,16 +132,16 @@ class WeightEMA(L.Callback):
     ) -> None:
         """Resume: the module was loaded with the average; put the current weights back.
 
-        Lightning calls this in test, validate and predict too: there the average stays."""
+        Lightning calls this in test, validate and predict too: there the average stays. A
+        checkpoint written without an average (by another run, or before the first update)
+        leaves the average to start at the next update."""
         if trainer.state.fn != "fit":
             return
+        self._stashed = None
         saved = checkpoint.get(CHECKPOINT_KEY)
         if saved is None:
-            # a checkpoint written without the callback: the average starts from its weights
-            self.average = self._current(pl_module)
-            self.updates = 0
+            self.average, self.updates = None, 0
             return
         self.average = self._current(pl_module)
         self.updates = int(saved["updates"])
         self._copy_into(pl_module, saved["current"])
-        self._stashed = None
