@@ -4,7 +4,12 @@ import pytest
 import torch
 from torch import nn
 
-from multibody.models.ensemble import align_slots, ensemble_rotations, rotation_ensemble_masks
+from multibody.models.ensemble import (
+    ensemble_rotations,
+    reorder_slots,
+    rotation_ensemble_masks,
+    slot_order,
+)
 from tests.helpers import compose_config
 from tests.test_models_heads import _clouds, _net, _random_rotation
 
@@ -14,17 +19,17 @@ def _masks(b=3, n=40, s=5, seed=0):
     return torch.randn(b, n, s, generator=gen).mul(3).softmax(-1)
 
 
-def test_align_slots_undoes_a_slot_permutation_per_cloud():
+def test_slot_order_undoes_a_slot_permutation_per_cloud():
     reference = _masks()
     perms = [torch.tensor(p) for p in ([4, 2, 0, 1, 3], [0, 1, 2, 3, 4], [1, 0, 3, 4, 2])]
     shuffled = torch.stack([m[:, p] for m, p in zip(reference, perms, strict=True)])
     assert not torch.equal(shuffled, reference)
-    assert torch.equal(align_slots(reference, shuffled), reference)
+    assert torch.equal(reorder_slots(shuffled, slot_order(reference, shuffled)), reference)
 
 
-def test_align_slots_refuses_mismatched_shapes():
+def test_slot_order_refuses_mismatched_shapes():
     with pytest.raises(ValueError, match=r"\(B, N, S\)"):
-        align_slots(_masks(s=5), _masks(s=4))
+        slot_order(_masks(s=5), _masks(s=4))
 
 
 def test_ensemble_rotations_are_proper_and_seeded():

@@ -30,7 +30,7 @@ def slot_order(reference: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
     """(B, S) int64: for each cloud, the slot of ``masks`` (B, N, S) that the Hungarian
     assignment on the soft overlaps pairs with each slot of ``reference`` (B, N, S)."""
     if masks.shape != reference.shape or masks.ndim != 3:
-        raise ValueError(f"align_slots: need two (B, N, S) masks of one shape, got "
+        raise ValueError(f"slot_order: need two (B, N, S) masks of one shape, got "
                          f"{tuple(reference.shape)} and {tuple(masks.shape)}")  # fmt: skip
     with torch.autocast(masks.device.type, enabled=False):
         overlap = reference.float().transpose(1, 2) @ masks.float()  # (B, S, S)
@@ -40,14 +40,9 @@ def slot_order(reference: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
     ).to(masks.device)
 
 
-def _reorder(masks: torch.Tensor, order: torch.Tensor) -> torch.Tensor:
+def reorder_slots(masks: torch.Tensor, order: torch.Tensor) -> torch.Tensor:
+    """``masks`` (B, N, S) with slot s of cloud b taken from slot ``order[b, s]`` (B, S)."""
     return masks.gather(2, order[:, None, :].expand_as(masks))
-
-
-def align_slots(reference: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
-    """``masks`` (B, N, S) with each cloud's slots permuted to overlap ``reference``
-    (B, N, S) most: slot s of the result is the slot that the assignment pairs with s."""
-    return _reorder(masks, slot_order(reference, masks))
 
 
 @torch.no_grad()
@@ -73,7 +68,7 @@ def rotation_ensemble_masks(
             turned1, turned2 = pc1 @ rot.T, pc2 @ rot.T
         rotated = net(turned1, turned2)
         order = slot_order(masks1, rotated["masks1"])
-        total1 += _reorder(rotated["masks1"], order).to(total1.dtype)
-        total2 += _reorder(rotated["masks2"], order).to(total2.dtype)
+        total1 += reorder_slots(rotated["masks1"], order).to(total1.dtype)
+        total2 += reorder_slots(rotated["masks2"], order).to(total2.dtype)
     members = len(rotations) + 1
     return total1 / members, total2 / members

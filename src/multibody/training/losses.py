@@ -261,8 +261,7 @@ class UnsupervisedLoss(nn.Module):
         ce = rotation_classification_loss(out["rot_logits"], rot_k, out["masks1"])
         smooth_weight = self.smoothness_weight(samples)
         usage = 0.5 * (slot_usage_entropy(out["masks1"]) + slot_usage_entropy(out["masks2"]))
-        started = samples is None or samples >= self.smooth_start_samples
-        usage_weight = self.usage_weight if started else 0.0
+        usage_weight = self.usage_weight if self.smoothness_started(samples) else 0.0
         total = (
             self.seg_weight * seg
             + smooth_weight * smooth
@@ -282,11 +281,14 @@ class UnsupervisedLoss(nn.Module):
             "smooth_weight": torch.tensor(smooth_weight),
         }
 
+    def smoothness_started(self, samples: int | None) -> bool:
+        """Whether the smoothness (and usage) terms are on after ``samples`` training samples
+        (None: final)."""
+        return samples is None or samples >= self.smooth_start_samples
+
     def smoothness_weight(self, samples: int | None) -> float:
         """The smoothness weight once ``samples`` training samples were seen (None: final)."""
-        if samples is not None and samples < self.smooth_start_samples:
-            return 0.0
-        return self.smooth_weight
+        return self.smooth_weight if self.smoothness_started(samples) else 0.0
 
 
 def match_slots_to_labels(masks: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
