@@ -15,7 +15,9 @@ from multibody.training.losses import (
     UnsupervisedLoss,
     dynamic_loss,
     match_slots_to_labels,
+    motion_agreement_excess,
     neighbour_smoothness,
+    rigid_merge_loss,
     slot_usage_entropy,
 )
 from multibody.training.module import reverse_pair_index
@@ -273,7 +275,8 @@ def test_loss_defaults_are_the_configs():
     cfg = OmegaConf.load(conf)
     loss = UnsupervisedLoss()
     for key in ("seg_weight", "smooth_weight", "smooth_start_samples", "dynamic_form",
-                "rot_weight", "trans_weight", "rot_ce_weight", "usage_weight"):
+                "rot_weight", "trans_weight", "rot_ce_weight", "usage_weight", "merge_weight",
+                "merge_scale"):
         assert getattr(loss, key) == cfg[key], key
 
 
@@ -299,3 +302,81 @@ def test_slot_usage_entropy_enters_from_the_smoothness_start_even_without_smooth
         totals[(0.0, 100)] + 0.5 * float(slot_usage_entropy(masks)))
     with pytest.raises(ValueError, match="usage_weight"):
         UnsupervisedLoss(usage_weight=-1.0)
+
+
+def three_slot_scene():
+    """The two-part scene with part 0 cut into two slots (points 0-1 and 2-3), each given
+    part 0's motion: slots 0 and 1 move alike, slot 2 apart. -> pts, target, masks, rot, trans"""
+    pts, masks, rot, trans = two_part_scene()
+    target = pts + rigid_flow(pts, masks, rot, trans)
+    split = torch.zeros(1, 8, 3)
+    split[0, :2, 0] = split[0, 2:4, 1] = split[0, 4:, 2] = 1
+    return pts, target, split, rot[:, [0, 0, 1]], trans[:, [0, 0, 1]]
+
+
+def test_motion_agreement_excess_matches_a_loop_over_slot_pairs():
+    pts, target, masks, rot, trans = three_slot_scene()
+    masks = 0.7 * masks + 0.3 * torch.rand(masks.shape, generator=torch.Generator().manual_seed(1))
+    excess = motion_agreement_excess(pts, target, masks, rot, trans)
+    for a in range(3):
+        for b in range(3):
+            def on_points_of(slot, motion):
+                moved = pts[0] @ rot[0, motion].T + trans[0, motion]
+                residual = (moved - target[0]).norm(dim=-1)
+                return float((residual * masks[0, :, slot]).sum() / masks[0, :, slot].sum())
+            expected = max(on_points_of(b, a) - on_points_of(b, b),
+                           on_points_of(a, b) - on_points_of(a, a))
+            assert float(excess[0, a, b]) == pytest.approx(expected, abs=1e-5), (a, b)
+
+
+def test_motion_agreement_excess_tells_a_cut_part_from_two_parts():
+    pts, target, masks, rot, trans = three_slot_scene()
+    excess = motion_agreement_excess(pts, target, masks, rot, trans)
+    assert float(excess[0, 0, 1]) < 1e-6  # one rigid part in two slots
+    assert float(excess[0, 0, 2]) > 1.0 and float(excess[0, 1, 2]) > 1.0
+    assert torch.allclose(excess, excess.transpose(1, 2))
+
+
+def test_rigid_merge_loss_pulls_the_smaller_agreeing_slot_into_the_larger():
+    pts, target, masks, rot, trans = three_slot_scene()
+    # slot 0 holds 3 of part 0's points, slot 1 one; slot 2 (another motion) is not pulled
+    masks[0, 2] = torch.tensor([1.0, 0, 0])
+    logits = (8 * masks).requires_grad_(True)
+    loss = rigid_merge_loss(pts, target, logits.softmax(-1), rot, trans, scale=0.03)
+    mass = logits.detach().softmax(-1).mean(1)[0]
+    assert float(loss.detach()) == pytest.approx(float(mass[0] * mass[1]), rel=1e-5)
+    (grad,) = torch.autograd.grad(loss, logits)
+    # descending the loss moves point 3 (in slot 1) towards slot 0
+    assert float(grad[0, 3, 1]) > 0 > float(grad[0, 3, 0])
+    rot_apart, trans_apart = rot.clone(), trans.clone()
+    rot_apart[0, 1], trans_apart[0, 1] = torch.eye(3), torch.zeros(3)
+    far = rigid_merge_loss(pts, target, logits.detach().softmax(-1), rot_apart, trans_apart, 0.03)
+    assert float(far) < 1e-3 * float(loss.detach())  # slot 1 held still: three motions, nothing to merge
+    with pytest.raises(ValueError, match="merge_scale"):
+        UnsupervisedLoss(merge_scale=0.0)
+    with pytest.raises(ValueError, match="merge_weight"):
+        UnsupervisedLoss(merge_weight=-1.0)
+
+
+def test_rigid_merge_term_enters_from_the_smoothness_start_on_both_frames():
+    pts, target, masks, rot, trans = three_slot_scene()
+    out = {"masks1": masks, "masks2": masks, "rot": rot, "trans": trans,
+           "rot_logits": torch.zeros(1, 3, 60)}  # fmt: skip
+    batch = {"pc1": pts, "pc2": target}
+    # frame 2's term: the reverse flow with the inverse motions, on the same slots
+    frame2 = {"rows": torch.tensor([0]), "flow": pts - target, "beta": None,
+              "kabsch": (rot.transpose(-1, -2), -(trans.unsqueeze(-2) @ rot).squeeze(-2))}
+    def total(weight, samples, second):
+        loss = UnsupervisedLoss(smooth_weight=0.0, smooth_start_samples=100, merge_weight=weight,
+                                smooth=SmoothnessConfig(knn=2, ball=2))
+        return loss(batch, out, target - pts, (rot, trans), None,
+                    frame2=frame2 if second else None, samples=samples)
+    merged = float(rigid_merge_loss(pts, target, masks, rot, trans, 0.03))
+    assert merged == pytest.approx(0.25 * 0.25)
+    for second in (False, True):
+        terms = total(2.0, 100, second)
+        assert float(terms["merge"]) == pytest.approx(merged, rel=1e-4)
+        assert float(terms["loss"]) == pytest.approx(
+            float(total(0.0, 100, second)["loss"]) + 2.0 * merged, rel=1e-4)
+        assert float(total(2.0, 0, second)["loss"]) == pytest.approx(
+            float(total(0.0, 0, second)["loss"]))

@@ -27,3 +27,11 @@ rot_ce_weight: 0.1
 # weight of the slot-usage entropy (multibody.training.losses.slot_usage_entropy), on from the
 # smoothness start: a pull towards fewer slots, which the dynamic loss leaves free
 usage_weight: 0.0
+# weight of the rigid merge term (multibody.training.losses.rigid_merge_loss), on from the
+# smoothness start: a pull to merge two slots when one's Kabsch motion explains the other's
+# points about as well as its own, which the dynamic loss leaves free (a rigid part in two slots)
+merge_weight: 0.0
+# scene units: two slots agree with weight exp(-(excess / merge_scale)^2). On the generated
+# articulated data with its cold-start flow, the two halves of one part have a median excess of
+# 0.013 (95 %: 0.041), two distinct parts 0.23 (5 %: 0.044): docs/findings.md, session 15
+merge_scale: 0.03

@@ -182,18 +182,65 @@ def slot_usage_entropy(masks: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
     return -(usage * usage.clamp_min(eps).log()).sum(dim=-1).mean()
 
 
+def motion_agreement_excess(
+    points: torch.Tensor,
+    target: torch.Tensor,
+    masks: torch.Tensor,
+    rot: torch.Tensor,
+    trans: torch.Tensor,
+) -> torch.Tensor:
+    """How much worse each slot's points are explained by another slot's motion than by their own.
+
+    points, target: (B, N, 3); masks: (B, N, S); rot, trans: (B, S, 3, 3), (B, S, 3), the slots'
+    motions. With C[a, b] the mask-weighted mean residual || T_a p - p' || over slot b's points,
+    excess[a, b] = max(C[a, b] - C[b, b], C[b, a] - C[a, a]) -> (B, S, S), symmetric, zero on
+    the diagonal: near 0 when one motion serves both slots (a rigid part cut in two), large for
+    two parts that move apart.
+    """
+    residuals = part_residuals(points, target, rot, trans)  # (B, S, N)
+    cross = residuals @ masks / masks.sum(dim=1).unsqueeze(1).clamp_min(1e-8)  # (B, S_a, S_b)
+    worse = cross - cross.diagonal(dim1=1, dim2=2).unsqueeze(1)
+    return torch.maximum(worse, worse.transpose(1, 2))
+
+
+def rigid_merge_loss(
+    points: torch.Tensor,
+    target: torch.Tensor,
+    masks: torch.Tensor,
+    rot: torch.Tensor,
+    trans: torch.Tensor,
+    scale: float,
+) -> torch.Tensor:
+    """A pull to merge the slots that move alike: sum over slot pairs of agree_ab m_a m_b.
+
+    points, target: (B, N, 3); masks: (B, N, S); rot, trans: the slots' (Kabsch) motions.
+    agree_ab = exp(-(excess_ab / scale)^2) from :func:`motion_agreement_excess` (a constant);
+    m the slots' masses. The dynamic loss is indifferent to a rigid part filling two slots; the
+    product of two agreeing slots' masses falls when the smaller one's points join the larger.
+    -> scalar, the batch mean.
+    """
+    with torch.no_grad():
+        excess = motion_agreement_excess(points, target, masks.detach(), rot, trans)
+        agree = torch.exp(-((excess / scale) ** 2))
+        agree = agree * (1 - torch.eye(agree.shape[-1], dtype=agree.dtype, device=agree.device))
+    mass = part_mass(masks)  # (B, S)
+    return 0.5 * torch.einsum("bs,bst,bt->b", mass, agree, mass).mean()
+
+
 class UnsupervisedLoss(nn.Module):
     """The paper's unsupervised objective (Section 3.4).
 
     total = seg_weight * l_seg(beta) + w_smooth * smoothness(masks1, masks2)
             + rot_weight * l_rot + trans_weight * l_trans + rot_ce_weight * l_ce
+            + usage_weight * usage + merge_weight * merge
 
     w_smooth is 0 until ``smooth_start_samples`` training samples have been seen (``samples``,
     from the module), then ``smooth_weight``: OGC's ``start_steps``, which its trainer counts
     in samples. A strong smoothness term on the near-uniform masks of an untrained network
     pulls them to the uniform saddle, where neither dynamic-loss form has a gradient, before
     the dynamic term can separate the parts (docs/findings.md). The defaults are
-    ``conf/model/loss/unsupervised.yaml``'s (OGC's recipe).
+    ``conf/model/loss/unsupervised.yaml``'s (OGC's recipe). The usage and merge terms
+    (:func:`slot_usage_entropy`, :func:`rigid_merge_loss`, off by default) start with it.
     """
 
     def __init__(
@@ -207,10 +254,15 @@ class UnsupervisedLoss(nn.Module):
         dynamic_form: str = "mixture",
         smooth_start_samples: int = 1000,
         usage_weight: float = 0.0,
+        merge_weight: float = 0.0,
+        merge_scale: float = 0.03,
     ) -> None:
         super().__init__()
-        if usage_weight < 0:
-            raise ValueError(f"loss.usage_weight must be >= 0, got {usage_weight}")
+        for name, value in (("usage_weight", usage_weight), ("merge_weight", merge_weight)):
+            if value < 0:
+                raise ValueError(f"loss.{name} must be >= 0, got {value}")
+        if merge_scale <= 0:
+            raise ValueError(f"loss.merge_scale must be > 0, got {merge_scale}")
         if smooth_start_samples < 0:
             raise ValueError(
                 f"loss.smooth_start_samples must be >= 0, got {smooth_start_samples}"
@@ -228,6 +280,8 @@ class UnsupervisedLoss(nn.Module):
         self.trans_weight = trans_weight
         self.rot_ce_weight = rot_ce_weight
         self.usage_weight = usage_weight
+        self.merge_weight = merge_weight
+        self.merge_scale = merge_scale
 
     def forward(
         self,
@@ -250,22 +304,27 @@ class UnsupervisedLoss(nn.Module):
         target = pc1 + flow
         rot_k, trans_k = kabsch
         seg = dynamic_loss(pc1, target, out["masks1"], rot_k, trans_k, beta, self.dynamic_form)
+        merge = rigid_merge_loss(pc1, target, out["masks1"], rot_k, trans_k, self.merge_scale)
         if frame2 is not None:
             rows = frame2["rows"]
             points2 = pc2[rows]
-            seg2 = dynamic_loss(points2, points2 + frame2["flow"], out["masks2"][rows],
-                                *frame2["kabsch"], frame2["beta"], self.dynamic_form)  # fmt: skip
-            seg = 0.5 * (seg + seg2)
+            frame2_inputs = (points2, points2 + frame2["flow"], out["masks2"][rows],
+                             *frame2["kabsch"])  # fmt: skip
+            seg = 0.5 * (seg + dynamic_loss(*frame2_inputs, frame2["beta"], self.dynamic_form))
+            merge = 0.5 * (merge + rigid_merge_loss(*frame2_inputs, self.merge_scale))
         smooth = 0.5 * (self.smooth(pc1, out["masks1"]) + self.smooth(pc2, out["masks2"]))
         rot, trans = motion_loss(out["rot"], out["trans"], rot_k, pc1, target, out["masks1"])
         ce = rotation_classification_loss(out["rot_logits"], rot_k, out["masks1"])
         smooth_weight = self.smoothness_weight(samples)
         usage = 0.5 * (slot_usage_entropy(out["masks1"]) + slot_usage_entropy(out["masks2"]))
-        usage_weight = self.usage_weight if self.smoothness_started(samples) else 0.0
+        started = self.smoothness_started(samples)
+        usage_weight = self.usage_weight if started else 0.0
+        merge_weight = self.merge_weight if started else 0.0
         total = (
             self.seg_weight * seg
             + smooth_weight * smooth
             + usage_weight * usage
+            + merge_weight * merge
             + self.rot_weight * rot
             + self.trans_weight * trans
             + self.rot_ce_weight * ce
@@ -278,11 +337,12 @@ class UnsupervisedLoss(nn.Module):
             "trans": trans,
             "rot_ce": ce,
             "usage": usage,
+            "merge": merge,
             "smooth_weight": torch.tensor(smooth_weight),
         }
 
     def smoothness_started(self, samples: int | None) -> bool:
-        """Whether the smoothness (and usage) terms are on after ``samples`` training samples
+        """Whether the smoothness (and usage, merge) terms are on after ``samples`` training samples
         (None: final)."""
         return samples is None or samples >= self.smooth_start_samples
 
