@@ -351,7 +351,8 @@ def test_rigid_merge_loss_pulls_the_smaller_agreeing_slot_into_the_larger():
     rot_apart, trans_apart = rot.clone(), trans.clone()
     rot_apart[0, 1], trans_apart[0, 1] = torch.eye(3), torch.zeros(3)
     far = rigid_merge_loss(pts, target, logits.detach().softmax(-1), rot_apart, trans_apart, 0.03)
-    assert float(far) < 1e-3 * float(loss.detach())  # slot 1 held still: three motions, nothing to merge
+    # slot 1 held still: three different motions, nothing to merge
+    assert float(far) < 1e-3 * float(loss.detach())
     with pytest.raises(ValueError, match="merge_scale"):
         UnsupervisedLoss(merge_scale=0.0)
     with pytest.raises(ValueError, match="merge_weight"):

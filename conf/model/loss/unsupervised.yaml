@@ -33,5 +33,5 @@ usage_weight: 0.0
 merge_weight: 0.0
 # scene units: two slots agree with weight exp(-(excess / merge_scale)^2). On the generated
 # articulated data with its cold-start flow, the two halves of one part have a median excess of
-# 0.013 (95 %: 0.041), two distinct parts 0.23 (5 %: 0.044): docs/findings.md, session 15
+# 0.015 (95 %: 0.040), two distinct parts 0.22 (5 %: 0.035): scripts/merge_scale_probe.py
 merge_scale: 0.03
