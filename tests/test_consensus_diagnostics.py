@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
@@ -13,16 +11,12 @@ from multibody.geometry.rotations import random_rotation
 from multibody.training.callbacks import ConsensusReweighting
 from multibody.training.losses import SmoothnessConfig, part_residuals
 from multibody.training.module import MultibodyModule
-
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "consensus_diagnostics.py"
+from tests.helpers import load_script
 
 
 @pytest.fixture(scope="module")
 def script():
-    spec = importlib.util.spec_from_file_location("consensus_diagnostics", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("consensus_diagnostics")
 
 
 def two_rigid_parts() -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -138,11 +132,7 @@ def test_unknown_mode_is_refused(script):
 
 @pytest.fixture(scope="module")
 def auc_script():
-    path = SCRIPT.parent / "consensus_auc.py"
-    spec = importlib.util.spec_from_file_location("consensus_auc", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("consensus_auc")
 
 
 def test_auc_against_pairwise_counting(auc_script):

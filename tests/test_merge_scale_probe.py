@@ -2,26 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 import torch
 
 from multibody.data.generate import generate
-
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "merge_scale_probe.py"
-
-
-def load_script():
-    spec = importlib.util.spec_from_file_location("merge_scale_probe", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from tests.helpers import load_script
 
 
 def test_halves_of_the_largest_part_cut_it_across_its_main_axis():
-    probe = load_script()
+    probe = load_script("merge_scale_probe")
     points = torch.cat(
         [
             torch.linspace(-1, 1, 40)[:, None] * torch.tensor([[1.0, 0.1, 0.0]]),
@@ -38,7 +27,7 @@ def test_halves_of_the_largest_part_cut_it_across_its_main_axis():
 
 
 def test_probe_joins_halves_and_separates_parts_on_generated_data(tmp_path, capsys):
-    probe = load_script()
+    probe = load_script("merge_scale_probe")
     generate("articulated", tmp_path, scenes=6, seed=3)
     probe.main([str(tmp_path), "--pairs", "4"])
     lines = {

@@ -2,23 +2,13 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "split_metrics.py"
-
-
-def load_script():
-    spec = importlib.util.spec_from_file_location("split_metrics", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from tests.helpers import load_script
 
 
 def test_segment_kinds_tell_pieces_from_mixtures():
-    segment_kinds = load_script().segment_kinds
+    segment_kinds = load_script("split_metrics").segment_kinds
     segm = np.repeat([1, 2, 3], [110, 100, 50])
     # slot: 0 most of part 1; 1 most of part 2; 2 a pure piece of part 2 (20 points);
     # 5 a 10-point sliver of part 2; 3 ten points of part 1 and twenty of part 3; 4 the rest
