@@ -304,14 +304,18 @@ class UnsupervisedLoss(nn.Module):
         target = pc1 + flow
         rot_k, trans_k = kabsch
         seg = dynamic_loss(pc1, target, out["masks1"], rot_k, trans_k, beta, self.dynamic_form)
-        merge = rigid_merge_loss(pc1, target, out["masks1"], rot_k, trans_k, self.merge_scale)
+        # the merge term's residuals cost as much as the dynamic loss's: only when it is on
+        merging = self.merge_weight > 0
+        merge = rigid_merge_loss(pc1, target, out["masks1"], rot_k, trans_k,
+                                 self.merge_scale) if merging else None  # fmt: skip
         if frame2 is not None:
             rows = frame2["rows"]
             points2 = pc2[rows]
             frame2_inputs = (points2, points2 + frame2["flow"], out["masks2"][rows],
                              *frame2["kabsch"])  # fmt: skip
             seg = 0.5 * (seg + dynamic_loss(*frame2_inputs, frame2["beta"], self.dynamic_form))
-            merge = 0.5 * (merge + rigid_merge_loss(*frame2_inputs, self.merge_scale))
+            if merging:
+                merge = 0.5 * (merge + rigid_merge_loss(*frame2_inputs, self.merge_scale))
         smooth = 0.5 * (self.smooth(pc1, out["masks1"]) + self.smooth(pc2, out["masks2"]))
         rot, trans = motion_loss(out["rot"], out["trans"], rot_k, pc1, target, out["masks1"])
         ce = rotation_classification_loss(out["rot_logits"], rot_k, out["masks1"])
@@ -319,27 +323,20 @@ class UnsupervisedLoss(nn.Module):
         usage = 0.5 * (slot_usage_entropy(out["masks1"]) + slot_usage_entropy(out["masks2"]))
         started = self.smoothness_started(samples)
         usage_weight = self.usage_weight if started else 0.0
-        merge_weight = self.merge_weight if started else 0.0
         total = (
             self.seg_weight * seg
             + smooth_weight * smooth
             + usage_weight * usage
-            + merge_weight * merge
             + self.rot_weight * rot
             + self.trans_weight * trans
             + self.rot_ce_weight * ce
         )
-        return {
-            "loss": total,
-            "seg": seg,
-            "smooth": smooth,
-            "rot": rot,
-            "trans": trans,
-            "rot_ce": ce,
-            "usage": usage,
-            "merge": merge,
-            "smooth_weight": torch.tensor(smooth_weight),
-        }
+        terms = {"seg": seg, "smooth": smooth, "rot": rot, "trans": trans, "rot_ce": ce,
+                 "usage": usage, "smooth_weight": torch.tensor(smooth_weight)}  # fmt: skip
+        if merge is not None:
+            total = total + (self.merge_weight if started else 0.0) * merge
+            terms["merge"] = merge
+        return {"loss": total, **terms}
 
     def smoothness_started(self, samples: int | None) -> bool:
         """Whether the smoothness (and usage, merge) terms are on after ``samples`` training samples
