@@ -91,6 +91,35 @@ def test_min_ratio_keeps_small_pieces_with_their_slot():
     assert split.shape[-1] == 4
 
 
+def test_pieces_ranked_last_cost_no_ap_when_they_match_no_part():
+    # part 1 is one rigid part sampled as two blobs apart; its slot is a true positive, and the
+    # split cuts off the smaller blob, which matches no part but is the most confident slot
+    gen = torch.Generator().manual_seed(4)
+    body = torch.rand(60, 3, generator=gen) * 0.1
+    near = torch.rand(40, 3, generator=gen) * 0.1 + torch.tensor([0.6, 0.0, 0.0])
+    far = torch.rand(30, 3, generator=gen) * 0.1 + torch.tensor([1.2, 0.0, 0.0])
+    points = torch.cat([body, near, far])[None]
+    parts = torch.cat([torch.zeros(60), torch.ones(70)]).long()[None]
+    masks = torch.full((1, 130, 2), 0.2)
+    masks[0, :60, 0], masks[0, 60:100, 1] = 0.8, 0.6
+    masks[0, 100:, 1], masks[0, 100:, 0] = 0.95, 0.05
+
+    def ap(m: torch.Tensor) -> float:
+        metric = SegmentationMetrics()
+        metric.update(m, parts + 1, ["a"])
+        return float(metric.compute()["AP"])
+
+    plain = split_disconnected_slots(points, masks, radius=0.2, min_points=5, min_ratio=0.5)
+    last = split_disconnected_slots(points, masks, radius=0.2, min_points=5, min_ratio=0.5,
+                                    piece_confidence_scale=1e-3)
+    assert torch.equal(plain.argmax(-1), last.argmax(-1)) and plain.shape[-1] == 3
+    torch.testing.assert_close(last[0, 100:], 1e-3 * plain[0, 100:])
+    torch.testing.assert_close(last[0, :100], plain[0, :100])
+    assert ap(masks) == pytest.approx(1.0)
+    assert ap(plain) < 0.9, "the confident false piece ranks before a true positive"
+    assert ap(last) == pytest.approx(1.0)
+
+
 def test_split_commutes_with_rigid_motions():
     gen = torch.Generator().manual_seed(3)
     blobs = torch.arange(6).repeat_interleave(25)  # 6 blobs, each slot holds two of them
@@ -114,6 +143,8 @@ def test_bad_arguments_are_refused():
         split_disconnected_slots(points, torch.rand(1, 9, 4), 0.1)
     with pytest.raises(ValueError, match="min_ratio"):
         split_disconnected_slots(points, torch.rand(1, 10, 4), 0.1, min_ratio=2.0)
+    with pytest.raises(ValueError, match="piece_confidence_scale"):
+        split_disconnected_slots(points, torch.rand(1, 10, 4), 0.1, piece_confidence_scale=0.0)
 
 
 @pytest.mark.parametrize(("model", "entry"), [("ours_unsup", "train"), ("dbscan", "eval")])

@@ -51,6 +51,7 @@ def split_disconnected_slots(
     radius: float,
     min_points: int = 10,
     min_ratio: float = 0.5,
+    piece_confidence_scale: float = 1.0,
 ) -> torch.Tensor:
     """Soft masks in which each slot's spatially disconnected pieces are separate slots.
 
@@ -60,7 +61,11 @@ def split_disconnected_slots(
     slot s's probabilities on that component's points (0 elsewhere; slot s becomes 0 there).
     Smaller pieces (stray points) stay with slot s. Probabilities of the other slots are
     unchanged, so the argmax of every point is its piece's column, and a piece's confidence
-    (the mean probability over its points) is what it was within slot s.
+    (the mean probability over its points) is what it was within slot s, times
+    ``piece_confidence_scale``: every probability on a moved piece's points is multiplied by it,
+    so the argmax stays. A small scale ranks the pieces after all of the network's own segments
+    in the AP ranking: a piece is this function's guess, not the network's, and pieces that
+    match no part then cost no AP while the ones that do still add recall.
 
     points: (B, N, 3), masks: (B, N, S) -> (B, N, S + K), K = the most new slots of a cloud.
     """
@@ -70,6 +75,9 @@ def split_disconnected_slots(
     if min_points < 1 or not 0.0 <= min_ratio <= 1.0:
         raise ValueError(f"split_disconnected_slots: need min_points >= 1 and min_ratio in "
                          f"[0, 1], got {min_points}, {min_ratio}")  # fmt: skip
+    if not 0.0 < piece_confidence_scale <= 1.0:
+        raise ValueError(f"split_disconnected_slots: piece_confidence_scale must be in (0, 1], "
+                         f"got {piece_confidence_scale}")  # fmt: skip
     b, n, s = masks.shape
     labels = masks.argmax(dim=-1)  # (B, N)
     comp = radius_connected_components(points, labels, radius)
@@ -96,4 +104,5 @@ def split_disconnected_slots(
     target = s + column[rows, comp[rows, cols]]
     out[rows, cols, labels[rows, cols]] = 0.0
     out[rows, cols, target] = prob[rows, cols]
+    out[rows, cols] *= piece_confidence_scale
     return out
