@@ -157,3 +157,13 @@ def test_postprocess_config_reaches_the_module(model, entry, tmp_path):
     assert out.shape[-1] == 4  # the dataset's component_radius (0.12) separates the twins
     none = instantiate(compose_config([f"model={model}"], tmp_path, entry).model.module)
     assert none.mask_postprocess is None
+
+
+def test_demo_experiment_merges_slots_and_ranks_split_pieces_last(tmp_path):
+    points, masks, _ = twin_cloud()
+    module = instantiate(compose_config(["experiment=demo"], tmp_path).model.module)
+    assert module.loss.merge_weight > 0
+    out = module.mask_postprocess(points, masks)
+    assert out.shape[-1] == 4, "the demo splits the twins apart"
+    moved = out[0].argmax(-1) == 3
+    assert out[0, moved, 3].max() < masks[0].min(), "their piece ranks after every segment"
