@@ -21,7 +21,7 @@ from pathlib import Path
 
 import torch
 from omegaconf import DictConfig, OmegaConf
-from torch.utils.data import DataLoader
+from torch.utils.data import DataLoader, Dataset
 
 from multibody.export import load_network, run_dataset
 from multibody.geometry import split_disconnected_slots
@@ -45,7 +45,7 @@ def split_variants(
 
 @torch.no_grad()
 def score_variants(
-    net: torch.nn.Module, dataset: object, variants: dict[str, Variant], run_config: DictConfig
+    net: torch.nn.Module, dataset: Dataset, variants: dict[str, Variant], run_config: DictConfig
 ) -> dict[str, dict[str, float]]:
     """``{variant: {"AP", "Pre", "Rec"}}`` in percent of ``net``'s frame-1 masks on ``dataset``,
     scored with the run's metric options."""
@@ -73,6 +73,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--scale", type=float, nargs="+", default=[1.0, 1e-3],
                         help="piece_confidence_scale")
     parser.add_argument("--radius", type=float, default=None)
+    parser.add_argument("--min-points", type=int, default=10, help="smallest piece split off")
     parser.add_argument("--root-dir", type=Path, default=Path("."))
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args(argv)
@@ -80,7 +81,7 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(args.threads)
     run_config = OmegaConf.load(args.run_dir / ".hydra" / "config.yaml")
     radius = args.radius or float(run_config.dataset.scale.component_radius)
-    variants = split_variants(args.min_ratio, args.scale, radius)
+    variants = split_variants(args.min_ratio, args.scale, radius, args.min_points)
     net, _ = load_network(args.run_dir, args.which)
     print(f"{args.run_dir} ({args.which} checkpoint), radius {radius:g}: AP / Pre / Rec")
     for split in args.splits:

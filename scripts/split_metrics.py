@@ -9,7 +9,8 @@ docs/findings.md's "train AP", "slots used" and "parts found" (session 9).
 RUN_DIR is a train.py output directory (its ``.hydra/config.yaml`` and ``checkpoints/``);
 ``--root-dir`` stands in for ``paths.root_dir``, which the saved config leaves to Hydra.
 With ``--split-components`` the masks go through ``split_disconnected_slots`` at that radius
-first (``postprocess=split_components``).
+first, with its own defaults (min_ratio 0.5, piece_confidence_scale 1: session 9's settings, not
+those of ``postprocess=split_components``; only the hard segments counted here depend on them).
 
 Parts found, per category (generated articulated data) and for parts with and without a
 twin: a part is found when a predicted segment (argmax slot) overlaps it with IoU >= 0.5, as

@@ -70,11 +70,10 @@ def test_twins_in_one_slot_become_two_segments():
     assert set(hard[60:90].tolist()) == {1} and set(hard[90:].tolist()) == {3}
     assert set(hard[3:60].tolist()) == {0}
     assert set(hard[:3].tolist()) == {1}, "a piece under min_points stays with its slot"
-    # the moved piece keeps its probabilities; the other slots are untouched
+    # the moved piece keeps its probabilities, alone on its points; elsewhere nothing changes
     torch.testing.assert_close(out[0, 90:, 3], masks[0, 90:, 1])
-    assert torch.all(out[0, 90:, 1] == 0)
-    torch.testing.assert_close(out[0, :, [0, 2]], masks[0, :, [0, 2]])
-    torch.testing.assert_close(out[0, :90, 1], masks[0, :90, 1])
+    assert torch.all(out[0, 90:, :3] == 0)
+    torch.testing.assert_close(out[0, :90, :3], masks[0, :90])
     # the split is what raises the score: before, one segment covered both twins
     before, after = SegmentationMetrics(), SegmentationMetrics()
     before.update(masks, parts[None] + 1, ["a"])
@@ -114,6 +113,7 @@ def test_pieces_ranked_last_cost_no_ap_when_they_match_no_part():
                                     piece_confidence_scale=1e-3)
     assert torch.equal(plain.argmax(-1), last.argmax(-1)) and plain.shape[-1] == 3
     torch.testing.assert_close(last[0, 100:], 1e-3 * plain[0, 100:])
+    assert torch.all(last[0, 100:, :2] == 0), "no tie with another slot can take the argmax"
     torch.testing.assert_close(last[0, :100], plain[0, :100])
     assert ap(masks) == pytest.approx(1.0)
     assert ap(plain) < 0.9, "the confident false piece ranks before a true positive"

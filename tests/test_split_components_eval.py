@@ -29,6 +29,8 @@ def test_split_variants_find_the_twins_that_one_slot_held():
     variants = script.split_variants([0.5, 0.9], [1.0, 1e-3], radius=0.1, min_points=5)
     assert list(variants) == ["none", "ratio 0.5 scale 1", "ratio 0.5 scale 0.001",
                               "ratio 0.9 scale 1", "ratio 0.9 scale 0.001"]  # fmt: skip
+    assert variants["ratio 0.9 scale 0.001"].keywords == {
+        "radius": 0.1, "min_points": 5, "min_ratio": 0.9, "piece_confidence_scale": 1e-3}
     config = OmegaConf.create({"dataset": {"scale": {"ignore_npoint_thresh": 0}}})
     results = script.score_variants(FixedMasks(masks), pairs, variants, config)
     # one slot holds both twins: 1 of 3 parts found per frame; split, all 3

@@ -59,13 +59,13 @@ def split_disconnected_slots(
     its largest component keeps slot s, and every other component with at least
     ``max(min_points, min_ratio * largest)`` points moves to a new slot column that holds
     slot s's probabilities on that component's points (0 elsewhere; slot s becomes 0 there).
-    Smaller pieces (stray points) stay with slot s. Probabilities of the other slots are
-    unchanged, so the argmax of every point is its piece's column, and a piece's confidence
-    (the mean probability over its points) is what it was within slot s, times
-    ``piece_confidence_scale``: every probability on a moved piece's points is multiplied by it,
-    so the argmax stays. A small scale ranks the pieces after all of the network's own segments
-    in the AP ranking: a piece is this function's guess, not the network's, and pieces that
-    match no part then cost no AP while the ones that do still add recall.
+    Smaller pieces (stray points) stay with slot s. On a moved piece's points every other column
+    is 0, so the argmax is the piece's column (the other slots' confidences, read over their own
+    points, are unchanged), and the piece's confidence (the mean probability over its points)
+    is what it was within slot s, times ``piece_confidence_scale``. A small scale ranks the
+    pieces after all of the network's own segments in the AP ranking: a piece is this
+    function's guess, not the network's, and pieces that match no part then cost no AP while
+    the ones that do still add recall.
 
     points: (B, N, 3), masks: (B, N, S) -> (B, N, S + K), K = the most new slots of a cloud.
     """
@@ -102,7 +102,6 @@ def split_disconnected_slots(
     prob = masks.gather(2, labels[..., None]).squeeze(-1)  # (B, N) argmax probability
     rows, cols = moved.nonzero(as_tuple=True)
     target = s + column[rows, comp[rows, cols]]
-    out[rows, cols, labels[rows, cols]] = 0.0
-    out[rows, cols, target] = prob[rows, cols]
-    out[rows, cols] *= piece_confidence_scale
+    out[rows, cols] = 0.0
+    out[rows, cols, target] = piece_confidence_scale * prob[rows, cols]
     return out
