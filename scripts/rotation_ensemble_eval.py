@@ -20,8 +20,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader
 
-from multibody.export import load_network, run_dataset
-from multibody.metrics import SegmentationMetrics
+from multibody.export import load_network, run_dataset, run_segmentation_metric
 from multibody.models.ensemble import ensemble_rotations, rotation_ensemble_masks
 
 
@@ -32,10 +31,7 @@ def ensemble_ap(
     """Segmentation AP (percent) of ``net`` on ``dataset`` with the masks averaged over the
     unrotated pass and ``rotations`` (R, 3, 3), scored as the run scores it (its metric
     options and mask post-process)."""
-    metric = SegmentationMetrics(
-        ignore_npoint_thresh=run_config.dataset.scale.ignore_npoint_thresh,
-        **run_config.get("metrics", {}),
-    )
+    metric = run_segmentation_metric(run_config)
     postprocess = instantiate(run_config.postprocess) if run_config.get("postprocess") else None
     for batch in DataLoader(dataset, batch_size=8):
         out = net(batch["pc1"], batch["pc2"])
@@ -43,8 +39,7 @@ def ensemble_ap(
                                            out["masks2"], rotations)
         if postprocess is not None:
             masks = postprocess(batch["pc1"], masks)
-        metric.update(masks, batch["segm1"], list(batch["scene"]),
-                      frame_index=batch["pair_index"], partner_labels=batch["segm2"])
+        metric.update_from_batch(masks, batch)
     return 100 * float(metric.compute()["AP"])
 
 

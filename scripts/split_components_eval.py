@@ -23,9 +23,8 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader, Dataset
 
-from multibody.export import load_network, run_dataset
+from multibody.export import load_network, run_dataset, run_segmentation_metric
 from multibody.geometry import split_disconnected_slots
-from multibody.metrics import SegmentationMetrics
 
 Variant = Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None
 
@@ -49,15 +48,12 @@ def score_variants(
 ) -> dict[str, dict[str, float]]:
     """``{variant: {"AP", "Pre", "Rec"}}`` in percent of ``net``'s frame-1 masks on ``dataset``,
     scored with the run's metric options."""
-    metrics = {name: SegmentationMetrics(
-        ignore_npoint_thresh=run_config.dataset.scale.ignore_npoint_thresh,
-        **run_config.get("metrics", {})) for name in variants}  # fmt: skip
+    metrics = {name: run_segmentation_metric(run_config) for name in variants}
     for batch in DataLoader(dataset, batch_size=8):
         masks = net(batch["pc1"], batch["pc2"])["masks1"]
         for name, variant in variants.items():
-            metrics[name].update(masks if variant is None else variant(batch["pc1"], masks),
-                                 batch["segm1"], list(batch["scene"]),
-                                 frame_index=batch["pair_index"], partner_labels=batch["segm2"])
+            metrics[name].update_from_batch(
+                masks if variant is None else variant(batch["pc1"], masks), batch)
     return {name: {k: 100 * float(v) for k, v in metric.compute().items()
                    if k in ("AP", "Pre", "Rec")} for name, metric in metrics.items()}  # fmt: skip
 

@@ -5,10 +5,12 @@ import sys
 
 import numpy as np
 import pytest
+import torch
 
 import multibody
 from multibody.api import Segmenter, check_cloud_pair
 from multibody.export import export
+from multibody.geometry import split_disconnected_slots
 
 N = 48
 
@@ -123,3 +125,56 @@ def test_rotation_ensemble_averages_the_masks_and_keeps_the_motions(segmenter):
         reference_flow(pc1, averaged["masks1"], averaged["rot"], averaged["trans"]),
         atol=1e-5,
     )
+
+
+def blobs(n_blobs: int = 12, per_blob: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """Tight blobs far apart: more blobs than the 8 slots, so some slot spans two of them."""
+    rng = np.random.default_rng(1)
+    centres = 0.5 * np.arange(n_blobs)[:, None] * np.array([1.0, 0.0, 0.0])
+    pc1 = (centres[:, None] + 0.005 * rng.standard_normal((n_blobs, per_blob, 3))).reshape(-1, 3)
+    return pc1, pc1 + 0.01
+
+
+SPLIT = {"_target_": "multibody.geometry.split_disconnected_slots", "_partial_": True,
+         "radius": 0.1, "min_points": 1, "min_ratio": 0.0, "piece_confidence_scale": 1e-3}
+
+
+@pytest.fixture(scope="module")
+def split_checkpoint(tiny_run, tmp_path_factory):  # noqa: F811
+    """The tiny run's checkpoint as if trained with a split_components post-process."""
+    ckpt = torch.load(tiny_run / "checkpoints" / "last.ckpt", map_location="cpu",
+                      weights_only=False)
+    assert ckpt["multibody_config"].get("postprocess") is None
+    ckpt["multibody_config"]["postprocess"] = dict(SPLIT)
+    path = tmp_path_factory.mktemp("split") / "split.ckpt"
+    torch.save(ckpt, path)
+    return path
+
+
+def test_segment_applies_the_runs_postprocess(split_checkpoint, segmenter, tmp_path):
+    pc1, pc2 = blobs()
+    plain = segmenter.segment(pc1, pc2)
+    assert "part_masks1" not in plain  # the tiny run scored its slots as they are
+    from_ckpt = multibody.load(split_checkpoint)
+    exported = export(split_checkpoint, tmp_path / "split.pt")
+    assert torch.load(exported, weights_only=True)["postprocess"] == SPLIT
+    for seg in (from_ckpt, multibody.load(exported)):
+        out = seg.segment(pc1, pc2)
+        for key in ("masks1", "rot", "trans"):
+            np.testing.assert_array_equal(out[key], plain[key])
+        for frame, points in (("1", pc1), ("2", pc2)):
+            masks = torch.from_numpy(out[f"masks{frame}"])[None]
+            expected = split_disconnected_slots(torch.from_numpy(points)[None].float(), masks,
+                                                **{k: v for k, v in SPLIT.items() if k[0] != "_"})
+            np.testing.assert_array_equal(out[f"part_masks{frame}"], expected[0].numpy())
+            parts, slots = out[f"part_masks{frame}"], out[f"part_slots{frame}"]
+            s = masks.shape[-1]
+            assert parts.shape[-1] > s  # 12 blobs, 8 slots: some slot is cut in pieces
+            np.testing.assert_array_equal(out[f"part_labels{frame}"], parts.argmax(-1))
+            np.testing.assert_array_equal(slots[:s], np.arange(s))
+            # a piece's points were its slot's points, whose motion it shares
+            labels = out[f"labels{frame}"]
+            for col in range(s, parts.shape[-1]):
+                assert set(labels[out[f"part_labels{frame}"] == col]) == {slots[col]}
+    unsplit = multibody.load(split_checkpoint, apply_postprocess=False)
+    assert unsplit.postprocess is None and "part_masks1" not in unsplit.segment(pc1, pc2)

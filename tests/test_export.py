@@ -10,6 +10,7 @@ from hydra.utils import instantiate
 from multibody.export import (
     EXPORT_FORMAT,
     export,
+    load_inference,
     load_network,
     main,
     read_checkpoint,
@@ -60,6 +61,17 @@ def test_load_network_accepts_export_checkpoint_and_run_dir(tiny_run, tmp_path):
             results.append(net(pc1, pc2)["masks1"])
     torch.testing.assert_close(results[0], results[1], rtol=0, atol=0)
     torch.testing.assert_close(results[0], results[2], rtol=0, atol=0)
+
+
+def test_export_without_a_postprocess_entry_still_loads(tiny_run, tmp_path):
+    """Files written before the ``postprocess`` entry existed load with no post-process."""
+    out = export(tiny_run, tmp_path / "model.pt")
+    payload = torch.load(out, weights_only=True)
+    assert "postprocess" in payload and payload["postprocess"] is None
+    del payload["postprocess"]
+    torch.save(payload, out)
+    net, scale, postprocess = load_inference(out)
+    assert postprocess is None and scale["num_slots"] == 8 and not net.training
 
 
 def test_cli_writes_the_export(tiny_run, tmp_path, capsys):

@@ -6,7 +6,7 @@ from hydra.utils import instantiate
 
 from multibody.geometry import sampling
 from multibody.metrics import SegmentationMetrics
-from multibody.models import restrict_to_large_slots
+from multibody.models import restrict_to_large_slots, source_slots
 from tests.helpers import compose_config
 
 
@@ -104,3 +104,22 @@ def test_large_slots_config_reaches_the_module(model, entry, tmp_path):
     out = module.mask_postprocess(points[None], masks[None])
     assert cfg.postprocess.min_points == 20  # the articulated data's min_segment_points
     assert set(out[0].argmax(-1).tolist()) == {0, 1}
+
+
+def test_source_slots_names_each_column_s_slot():
+    masks = torch.nn.functional.one_hot(torch.tensor([[0, 0, 1, 1, 0, 0]]), 2).float()
+    # slot 0's last two points split off into column 2; column 3 is padding (no points)
+    parts = torch.cat([masks, torch.zeros(1, 6, 2)], dim=-1)
+    parts[0, 4:, 0], parts[0, 4:, 2] = 0.0, 1e-3
+    assert source_slots(masks, parts).tolist() == [[0, 1, 0, -1]]
+    assert source_slots(masks, masks).tolist() == [[0, 1]]  # restrict_to_large_slots' case
+
+
+def test_source_slots_refuses_a_column_across_slots():
+    masks = torch.nn.functional.one_hot(torch.tensor([[0, 0, 1, 1]]), 2).float()
+    parts = torch.cat([torch.zeros(1, 4, 2), torch.ones(1, 4, 1)], dim=-1)
+    with pytest.raises(ValueError, match="appended column 2 of cloud 0 holds points of slots 0 "
+                                         "and 1"):
+        source_slots(masks, parts)
+    with pytest.raises(ValueError, match=r"must be \(B, N, S' >= S\)"):
+        source_slots(masks, masks[..., :1])

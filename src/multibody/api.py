@@ -4,10 +4,12 @@
 >>> seg = multibody.load("model.pt")          # export file, train.py checkpoint or run dir
 >>> out = seg.segment(pc1, pc2)               # (N, 3) or (B, N, 3) numpy arrays
 >>> out["labels1"], out["rot"], out["trans"]  # hard part labels of frame 1, part motions
+>>> out["part_labels1"]                       # the same after the run's post-process, if any
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -15,9 +17,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from multibody.export import load_network
+from multibody.export import load_inference
 from multibody.geometry.rotations import rigid_flow
 from multibody.models.ensemble import ensemble_rotations, rotation_ensemble_masks
+from multibody.models.postprocess import source_slots
 
 #: the network normalises features over each cloud, which needs two points at least
 MIN_POINTS = 2
@@ -68,6 +71,9 @@ class Segmenter:
     masks over the unrotated pass and ``rotations - 1`` rotated copies of each pair (drawn once
     with ``rotation_seed``), as ``model.module.eval_rotations`` does in validation and test
     (``multibody.models.ensemble``); the part motions stay those of the unrotated pass.
+    ``postprocess`` is a ``(points, masks) -> masks`` clean-up (conf/postprocess, e.g. the
+    ``split_disconnected_slots`` of ``experiment=demo``): the segmentation that a run's
+    metrics score is the network's masks after it, so :meth:`segment` returns both.
     """
 
     def __init__(
@@ -77,11 +83,13 @@ class Segmenter:
         device: str | torch.device = "cpu",
         rotations: int = 1,
         rotation_seed: int = 0,
+        postprocess: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
     ) -> None:
         self.device = torch.device(device)
         self.net = net.to(self.device).eval()
         self.scale = dict(scale or {})
         self.rotations = ensemble_rotations(rotations, rotation_seed).to(self.device)
+        self.postprocess = postprocess
 
     @torch.no_grad()
     def segment(self, pc1: Any, pc2: Any) -> dict[str, np.ndarray]:
@@ -93,6 +101,13 @@ class Segmenter:
         parts (the same slot is the same part in both frames); ``rot`` (B, S, 3, 3) and
         ``trans`` (B, S, 3), the motion ``p' = R p + t`` of each part; ``flow`` (B, N, 3) the
         scene flow of pc1 the masks and motions imply.
+
+        With a ``postprocess``, also ``part_masks1, part_masks2`` (B, N, S') the masks after
+        it (S' >= S: the slots, then appended pieces, zero where a cloud has fewer),
+        ``part_labels1, part_labels2`` (B, N) their argmax, and ``part_slots1, part_slots2``
+        (B, S') the slot each column comes from (-1: no points), whose motion it shares:
+        ``rot[part_slots1]``. The pieces of the two frames are cut separately, so an appended
+        column of frame 1 is not that of frame 2 (its slot is).
         """
         a, b, unbatched = check_cloud_pair(pc1, pc2)
         p1 = torch.from_numpy(a).to(self.device)
@@ -111,6 +126,12 @@ class Segmenter:
             "trans": out["trans"],
             "flow": rigid_flow(p1, masks1, out["rot"], out["trans"]),
         }
+        if self.postprocess is not None:
+            for frame, points, masks in (("1", p1, masks1), ("2", p2, masks2)):
+                parts = self.postprocess(points, masks)
+                result[f"part_masks{frame}"] = parts
+                result[f"part_labels{frame}"] = parts.argmax(-1)
+                result[f"part_slots{frame}"] = source_slots(masks, parts)
         return {k: (v[0] if unbatched else v).cpu().numpy() for k, v in result.items()}
 
 def load(
@@ -119,12 +140,16 @@ def load(
     which: str = "best",
     rotations: int = 1,
     rotation_seed: int = 0,
+    apply_postprocess: bool = True,
 ) -> Segmenter:
     """A :class:`Segmenter` from an export file (``.pt``), a train.py checkpoint or a run dir.
 
     ``which`` picks the ``best``, ``last`` or ``tested`` checkpoint of a run directory
     (:func:`multibody.export.resolve_checkpoint`); ``rotations`` and ``rotation_seed`` set the
-    Segmenter's rotation ensemble.
+    Segmenter's rotation ensemble; ``apply_postprocess`` gives it the run's post-process (its
+    ``postprocess`` config, if it has one), so that ``part_labels1`` are the parts its metrics
+    scored.
     """
-    net, scale = load_network(path, which)
-    return Segmenter(net, scale, device, rotations, rotation_seed)
+    net, scale, postprocess = load_inference(path, which)
+    return Segmenter(net, scale, device, rotations, rotation_seed,
+                     postprocess if apply_postprocess else None)

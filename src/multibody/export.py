@@ -10,23 +10,30 @@
     state_dict    the network's weights (the LightningModule's ``net.*`` entries, unprefixed)
     scale         the run's ``dataset.scale`` (num_points, radius, ...): the input scale the
                   network was trained at
+    postprocess   the run's resolved ``postprocess`` config node (conf/postprocess), the
+                  clean-up its metrics scored the masks with, or None; files written before
+                  this entry existed lack it and load as None
     source        the checkpoint it came from
 
 The network is rebuilt by ``hydra.utils.instantiate(net_config)`` (a plain function call, no
 Hydra app or config files needed); :func:`load_network` does that for an export file, a
-Lightning checkpoint written by ``train.py`` or a run directory.
+Lightning checkpoint written by ``train.py`` or a run directory, and :func:`load_inference`
+also rebuilds the post-process.
 """
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import torch
 from hydra.utils import instantiate
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 from torch import nn
+
+from multibody.metrics import SegmentationMetrics
 
 EXPORT_FORMAT = "multibody-export/1"
 #: prefix of the network's entries in ``MultibodyModule.state_dict()``
@@ -119,6 +126,7 @@ def export(checkpoint: str | Path, out: str | Path, which: str = "best") -> Path
         "net_config": config["model"]["net"],
         "state_dict": net_state_dict(ckpt["state_dict"]),
         "scale": config.get("dataset", {}).get("scale", {}),
+        "postprocess": config.get("postprocess"),
         "source": str(source),
     }
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -146,15 +154,32 @@ def is_export_file(path: str | Path) -> bool:
     return Path(path).suffix == ".pt" and Path(path).is_file()
 
 
-def load_network(path: str | Path, which: str = "best") -> tuple[nn.Module, dict[str, Any]]:
-    """(network in eval mode, its ``dataset.scale``) from an export file, checkpoint or run dir."""
+def load_inference(
+    path: str | Path, which: str = "best"
+) -> tuple[nn.Module, dict[str, Any], Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None]:
+    """(network in eval mode, its ``dataset.scale``, its post-process) from an export file,
+    checkpoint or run dir.
+
+    The post-process is the run's ``postprocess`` (conf/postprocess) instantiated as a
+    ``(points, masks) -> masks`` callable, or None when the run scored the slots as they are.
+    """
     if is_export_file(path):
         payload = read_export(path)
-        return build_net(payload["net_config"], payload["state_dict"]), payload["scale"]
-    ckpt = read_checkpoint(resolve_checkpoint(path, which))
-    config = ckpt[CONFIG_KEY]
-    net = build_net(config["model"]["net"], net_state_dict(ckpt["state_dict"]))
-    return net, config.get("dataset", {}).get("scale", {})
+        net_config, weights = payload["net_config"], payload["state_dict"]
+        scale, postprocess = payload["scale"], payload.get("postprocess")
+    else:
+        ckpt = read_checkpoint(resolve_checkpoint(path, which))
+        config = ckpt[CONFIG_KEY]
+        net_config, weights = config["model"]["net"], net_state_dict(ckpt["state_dict"])
+        scale, postprocess = config.get("dataset", {}).get("scale", {}), config.get("postprocess")
+    net = build_net(net_config, weights)
+    return net, scale, (instantiate(postprocess) if postprocess else None)
+
+
+def load_network(path: str | Path, which: str = "best") -> tuple[nn.Module, dict[str, Any]]:
+    """(network in eval mode, its ``dataset.scale``) from an export file, checkpoint or run dir."""
+    net, scale, _ = load_inference(path, which)
+    return net, scale
 
 
 def run_dataset(run_dir: str | Path, split: str, root_dir: str | Path = ".") -> Any:
@@ -171,6 +196,13 @@ def run_dataset(run_dir: str | Path, split: str, root_dir: str | Path = ".") -> 
     datamodule.prepare_data()
     datamodule.setup("fit" if split in ("train", "val") else "test")
     return datamodule.dataset(split)
+
+
+def run_segmentation_metric(run_config: DictConfig) -> SegmentationMetrics:
+    """A fresh ``SegmentationMetrics`` with the options a ``train.py`` run scored with: its
+    dataset's ignore rule and its ``metrics`` node (``.hydra/config.yaml``). For diagnostics."""
+    return SegmentationMetrics(ignore_npoint_thresh=run_config.dataset.scale.ignore_npoint_thresh,
+                               **run_config.get("metrics", {}))
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -66,8 +66,7 @@ class ClusteringModel(L.LightningModule):
         masks = self.segment_batch(batch["pc1"], flow)
         if self.mask_postprocess is not None:
             masks = self.mask_postprocess(batch["pc1"].to(masks), masks)
-        self.seg_metrics.update(masks, batch["segm1"], list(batch["scene"]), batch["pair_index"],
-                                partner_labels=batch["segm2"])
+        self.seg_metrics.update_from_batch(masks, batch)
         self.flow_metrics.update(flow.to(batch["flow"]), batch["flow"])
 
     def on_test_epoch_end(self) -> None:

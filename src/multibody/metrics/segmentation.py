@@ -349,6 +349,12 @@ class SegmentationMetrics(Metric):
         self.frame_scene.append(torch.tensor(scenes, dtype=torch.int64, device=self.device))
         self.frames_seen += b
 
+    def update_from_batch(self, masks: torch.Tensor, batch: dict) -> None:
+        """:meth:`update` with frame-1 masks (B, N, S) of a DataModule batch: its ``segm1``
+        labels, ``scene`` ids, ``pair_index`` and ``segm2`` (docs/contracts.md, "Batches")."""
+        self.update(masks, batch["segm1"], list(batch["scene"]), frame_index=batch["pair_index"],
+                    partner_labels=batch["segm2"])
+
     def _state_arrays(self) -> dict[str, np.ndarray]:
         if isinstance(self.frame_n_gt, list) and not self.frame_n_gt:
             raise ValueError("SegmentationMetrics.compute() called before any update()")

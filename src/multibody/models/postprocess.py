@@ -41,3 +41,33 @@ def restrict_to_large_slots(
         nearest = nearest.unsqueeze(-1).expand_as(out)  # (B, N, S)
         out = torch.where(orphan.unsqueeze(-1), out.gather(1, nearest), out)
     return out
+
+
+def source_slots(masks: torch.Tensor, parts: torch.Tensor) -> torch.Tensor:
+    """The network slot that each column of post-processed masks comes from.
+
+    A post-process (conf/postprocess) keeps the network's S slot columns, in order, and may
+    append columns, each a piece of one slot (``split_disconnected_slots``). Column j < S is
+    slot j; an appended column is the slot that the network's argmax gives its points, and -1
+    when it has no points in that cloud (columns pad to the batch's most pieces). So a part's
+    motion is that of its slot: ``rot[source_slots(masks, parts)]``.
+
+    masks: (B, N, S) the network's, parts: (B, N, S') with S' >= S -> (B, S') long.
+    """
+    if parts.ndim != 3 or parts.shape[:2] != masks.shape[:2] or parts.shape[-1] < masks.shape[-1]:
+        raise ValueError(f"source_slots: post-processed masks must be (B, N, S' >= S) over the "
+                         f"masks {tuple(masks.shape)}, got {tuple(parts.shape)}")  # fmt: skip
+    b, _, s = masks.shape
+    slots, part = masks.argmax(dim=-1), parts.argmax(dim=-1)  # (B, N)
+    empty = torch.full((b, parts.shape[-1]), -1, dtype=torch.long, device=masks.device)
+    high = empty.scatter_reduce(1, part, slots, reduce="amax")
+    low = empty.clone().fill_(s).scatter_reduce(1, part, slots, reduce="amin")
+    appended = torch.arange(parts.shape[-1], device=masks.device) >= s
+    mixed = appended & (high >= 0) & (high != low)
+    if mixed.any():
+        row, col = (int(i) for i in mixed.nonzero()[0])
+        raise ValueError(f"source_slots: appended column {col} of cloud {row} holds points of "
+                         f"slots {int(low[row, col])} and {int(high[row, col])}: a post-process "
+                         "may only append pieces of one slot")  # fmt: skip
+    own = torch.arange(s, device=masks.device).expand(b, s)
+    return torch.cat([own, high[:, s:]], dim=1)

@@ -203,10 +203,7 @@ class MultibodyModule(L.LightningModule):
                                                    out["masks2"], self.rotation_ensemble)
             if self.mask_postprocess is not None:
                 masks = self.mask_postprocess(batch["pc1"], masks)
-            self.metrics[f"{split}_seg"].update(
-                masks, batch["segm1"], list(batch["scene"]),
-                frame_index=batch["pair_index"], partner_labels=batch["segm2"],
-            )
+            self.metrics[f"{split}_seg"].update_from_batch(masks, batch)
         if not motion:
             return
         pred_flow = rigid_flow(batch["pc1"], out["masks1"], out["rot"], out["trans"])
