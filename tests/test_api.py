@@ -176,5 +176,32 @@ def test_segment_applies_the_runs_postprocess(split_checkpoint, segmenter, tmp_p
             labels = out[f"labels{frame}"]
             for col in range(s, parts.shape[-1]):
                 assert set(labels[out[f"part_labels{frame}"] == col]) == {slots[col]}
+            np.testing.assert_array_equal(out[f"part_rot{frame}"], out["rot"][slots])
+            np.testing.assert_array_equal(out[f"part_trans{frame}"], out["trans"][slots])
     unsplit = multibody.load(split_checkpoint, apply_postprocess=False)
     assert unsplit.postprocess is None and "part_masks1" not in unsplit.segment(pc1, pc2)
+
+
+def test_batched_parts_pad_clouds_with_fewer_pieces(split_checkpoint):
+    """A cloud cut into fewer pieces than its batch's most gets columns without points: slot
+    -1 and the identity motion; the rest is what the cloud gives alone."""
+    seg = multibody.load(split_checkpoint)
+    many, partner = blobs()
+    one = 0.005 * np.random.default_rng(2).standard_normal(many.shape)  # one blob: no pieces
+    alone = [seg.segment(many, partner), seg.segment(one, one + 0.01)]
+    batched = seg.segment(np.stack([many, one]), np.stack([partner, one + 0.01]))
+    width = batched["part_masks1"].shape[-1]
+    assert alone[1]["part_masks1"].shape[-1] < width == alone[0]["part_masks1"].shape[-1]
+    for i, single in enumerate(alone):
+        k = single["part_slots1"].shape[-1]
+        np.testing.assert_allclose(batched["part_masks1"][i, :, :k], single["part_masks1"],
+                                   atol=1e-5)
+        np.testing.assert_array_equal(batched["part_labels1"][i], single["part_labels1"])
+        for key in ("part_slots1", "part_rot1", "part_trans1"):
+            np.testing.assert_allclose(batched[key][i, :k], single[key], atol=1e-5, err_msg=key)
+    k = alone[1]["part_slots1"].shape[-1]
+    assert (batched["part_slots1"][1, k:] == -1).all()
+    assert (batched["part_masks1"][1, :, k:] == 0).all()
+    np.testing.assert_array_equal(batched["part_rot1"][1, k:],
+                                  np.broadcast_to(np.eye(3), (width - k, 3, 3)))
+    assert (batched["part_trans1"][1, k:] == 0).all()

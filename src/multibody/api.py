@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from hydra.utils import instantiate
 from torch import nn
 
 from multibody.export import load_inference
@@ -63,6 +64,22 @@ def check_cloud_pair(pc1: Any, pc2: Any) -> tuple[np.ndarray, np.ndarray, bool]:
     return arrays[0], arrays[1], unbatched
 
 
+def slot_motions(
+    rot: torch.Tensor, trans: torch.Tensor, slots: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Each column's motion, that of its slot; the identity where the slot is -1.
+
+    rot: (B, S, 3, 3), trans: (B, S, 3), slots: (B, S') long -> (B, S', 3, 3), (B, S', 3).
+    """
+    index = slots.clamp_min(0)
+    part_rot = rot.gather(1, index[..., None, None].expand(-1, -1, 3, 3))
+    part_trans = trans.gather(1, index[..., None].expand(-1, -1, 3))
+    none = (slots < 0)[..., None]
+    eye = torch.eye(3, dtype=rot.dtype, device=rot.device)
+    return (torch.where(none[..., None], eye, part_rot),
+            torch.where(none, torch.zeros_like(part_trans), part_trans))
+
+
 class Segmenter:
     """A trained network wrapped for numpy inference (eval mode, no gradients).
 
@@ -104,9 +121,10 @@ class Segmenter:
 
         With a ``postprocess``, also ``part_masks1, part_masks2`` (B, N, S') the masks after
         it (S' >= S: the slots, then appended pieces, zero where a cloud has fewer),
-        ``part_labels1, part_labels2`` (B, N) their argmax, and ``part_slots1, part_slots2``
-        (B, S') the slot each column comes from (-1: no points), whose motion it shares:
-        ``rot[part_slots1]``. The pieces of the two frames are cut separately, so an appended
+        ``part_labels1, part_labels2`` (B, N) their argmax, ``part_slots1, part_slots2``
+        (B, S') the slot each column comes from (an appended column without points: -1), and
+        ``part_rot1, part_trans1`` (B, S', 3, 3), (B, S', 3) (and ``*2``) that slot's motion
+        (identity for -1). The pieces of the two frames are cut separately, so an appended
         column of frame 1 is not that of frame 2 (its slot is).
         """
         a, b, unbatched = check_cloud_pair(pc1, pc2)
@@ -131,7 +149,10 @@ class Segmenter:
                 parts = self.postprocess(points, masks)
                 result[f"part_masks{frame}"] = parts
                 result[f"part_labels{frame}"] = parts.argmax(-1)
-                result[f"part_slots{frame}"] = source_slots(masks, parts)
+                slots = source_slots(masks, parts)
+                result[f"part_slots{frame}"] = slots
+                result[f"part_rot{frame}"], result[f"part_trans{frame}"] = slot_motions(
+                    out["rot"], out["trans"], slots)
         return {k: (v[0] if unbatched else v).cpu().numpy() for k, v in result.items()}
 
 def load(
@@ -151,5 +172,5 @@ def load(
     scored.
     """
     net, scale, postprocess = load_inference(path, which)
-    return Segmenter(net, scale, device, rotations, rotation_seed,
-                     postprocess if apply_postprocess else None)
+    postprocess = instantiate(postprocess) if apply_postprocess and postprocess else None
+    return Segmenter(net, scale, device, rotations, rotation_seed, postprocess)

@@ -18,22 +18,22 @@
 The network is rebuilt by ``hydra.utils.instantiate(net_config)`` (a plain function call, no
 Hydra app or config files needed); :func:`load_network` does that for an export file, a
 Lightning checkpoint written by ``train.py`` or a run directory, and :func:`load_inference`
-also rebuilds the post-process.
+also returns the run's post-process config.
 """
 
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
-from multibody.metrics import SegmentationMetrics
+if TYPE_CHECKING:
+    from multibody.metrics import SegmentationMetrics
 
 EXPORT_FORMAT = "multibody-export/1"
 #: prefix of the network's entries in ``MultibodyModule.state_dict()``
@@ -156,12 +156,14 @@ def is_export_file(path: str | Path) -> bool:
 
 def load_inference(
     path: str | Path, which: str = "best"
-) -> tuple[nn.Module, dict[str, Any], Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None]:
-    """(network in eval mode, its ``dataset.scale``, its post-process) from an export file,
-    checkpoint or run dir.
+) -> tuple[nn.Module, dict[str, Any], dict[str, Any] | None]:
+    """(network in eval mode, its ``dataset.scale``, its ``postprocess`` config node) from an
+    export file, checkpoint or run dir.
 
-    The post-process is the run's ``postprocess`` (conf/postprocess) instantiated as a
-    ``(points, masks) -> masks`` callable, or None when the run scored the slots as they are.
+    The node is the run's resolved ``postprocess`` (conf/postprocess: a ``_target_`` dict that
+    ``instantiate`` turns into a ``(points, masks) -> masks`` callable), or None when the run
+    scored the slots as they are. It is left to the caller to build, so that a run whose
+    post-process no longer exists still loads its network.
     """
     if is_export_file(path):
         payload = read_export(path)
@@ -172,8 +174,7 @@ def load_inference(
         config = ckpt[CONFIG_KEY]
         net_config, weights = config["model"]["net"], net_state_dict(ckpt["state_dict"])
         scale, postprocess = config.get("dataset", {}).get("scale", {}), config.get("postprocess")
-    net = build_net(net_config, weights)
-    return net, scale, (instantiate(postprocess) if postprocess else None)
+    return build_net(net_config, weights), scale, postprocess
 
 
 def load_network(path: str | Path, which: str = "best") -> tuple[nn.Module, dict[str, Any]]:
@@ -201,6 +202,8 @@ def run_dataset(run_dir: str | Path, split: str, root_dir: str | Path = ".") -> 
 def run_segmentation_metric(run_config: DictConfig) -> SegmentationMetrics:
     """A fresh ``SegmentationMetrics`` with the options a ``train.py`` run scored with: its
     dataset's ignore rule and its ``metrics`` node (``.hydra/config.yaml``). For diagnostics."""
+    from multibody.metrics import SegmentationMetrics  # torchmetrics: not on the inference path
+
     return SegmentationMetrics(ignore_npoint_thresh=run_config.dataset.scale.ignore_npoint_thresh,
                                **run_config.get("metrics", {}))
 

@@ -49,8 +49,8 @@ def source_slots(masks: torch.Tensor, parts: torch.Tensor) -> torch.Tensor:
     A post-process (conf/postprocess) keeps the network's S slot columns, in order, and may
     append columns, each a piece of one slot (``split_disconnected_slots``). Column j < S is
     slot j; an appended column is the slot that the network's argmax gives its points, and -1
-    when it has no points in that cloud (columns pad to the batch's most pieces). So a part's
-    motion is that of its slot: ``rot[source_slots(masks, parts)]``.
+    when it has no points in that cloud (columns pad to the batch's most pieces). A part's
+    motion is that of its slot (``multibody.api.slot_motions``).
 
     masks: (B, N, S) the network's, parts: (B, N, S') with S' >= S -> (B, S') long.
     """
