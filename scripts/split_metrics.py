@@ -119,8 +119,7 @@ def main() -> None:
             masks = net(batch["pc1"], batch["pc2"])["masks1"]
             if args.split_components is not None:
                 masks = split_disconnected_slots(batch["pc1"], masks, args.split_components)
-            metric.update(masks, batch["segm1"], list(batch["scene"]),
-                          frame_index=batch["pair_index"])
+            metric.update_from_batch(masks, batch)
             hard = masks.argmax(-1)
             used += [len(torch.unique(m)) for m in hard]
             parts += [len(torch.unique(s)) for s in batch["segm1"]]

@@ -61,7 +61,7 @@ def source_slots(masks: torch.Tensor, parts: torch.Tensor) -> torch.Tensor:
     slots, part = masks.argmax(dim=-1), parts.argmax(dim=-1)  # (B, N)
     empty = torch.full((b, parts.shape[-1]), -1, dtype=torch.long, device=masks.device)
     high = empty.scatter_reduce(1, part, slots, reduce="amax")
-    low = empty.clone().fill_(s).scatter_reduce(1, part, slots, reduce="amin")
+    low = torch.full_like(empty, s).scatter_reduce(1, part, slots, reduce="amin")
     appended = torch.arange(parts.shape[-1], device=masks.device) >= s
     mixed = appended & (high >= 0) & (high != low)
     if mixed.any():
