@@ -57,6 +57,15 @@ def test_dataset_composes_with_every_model(dataset, tmp_path):
     assert isinstance(datamodule, L.LightningDataModule)
 
 
+@pytest.mark.parametrize("dataset", DATASETS)
+def test_every_dataset_trains_frame_2_on_the_reverse_flow(dataset, tmp_path):
+    # OGC's loss has a term for each frame of a pair; ours reads frame 2's flow from the
+    # reverse pair, so the training pairs must hold both directions of each pair
+    cfg = compose_config([f"dataset={dataset}"], tmp_path)
+    pairs = {tuple(p) for p in cfg.dataset.datamodule.train_view_pairs}
+    assert pairs and pairs == {(l, k) for k, l in pairs}, dataset
+
+
 def test_trainer_callbacks_and_loggers_instantiate(tmp_path):
     for trainer in ("cpu", "gpu", "ddp"):
         cfg = compose_config([f"trainer={trainer}"], tmp_path)

@@ -12,6 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from multibody.data.common import Augmentation, DataFormatError
 from multibody.data.ogc import OGCDRDataModule, OGCDRDataset
+from multibody.training.module import reverse_pair_index
 from tests.data_fixtures import assert_error_names, first_item
 
 N = 64
@@ -136,6 +137,20 @@ def test_datamodule_batches(ogcdr: Path) -> None:
     assert len(batch["scene"]) == 2 and all(isinstance(s, str) for s in batch["scene"])
     test_batch = next(iter(dm.test_dataloader()))
     assert torch.equal(test_batch["aug_rot"][0], torch.eye(3))  # no augmentation at test time
+
+
+def test_train_view_pairs_set_the_training_pairs_only(ogcdr: Path) -> None:
+    both = [(0, 1), (1, 0), (1, 2), (2, 1), (2, 3), (3, 2)]
+    dm = OGCDRDataModule(str(ogcdr), num_points=N, train_view_pairs=[list(p) for p in both])
+    train, val, test = (dm.dataset(split) for split in ("train", "val", "test"))
+    assert [(p.k, p.l) for p in train.pairs[:6]] == both and len(train) == 2 * 6
+    # every training pair's frame 2 finds its reverse pair (the module's second loss term)
+    assert (reverse_pair_index(train.pairs) >= 0).all()
+    assert [(p.k, p.l) for p in val.pairs[:3]] == [(0, 1), (1, 2), (2, 3)]
+    assert [(p.k, p.l) for p in test.pairs[:4]] == [(0, 1), (1, 2), (2, 3), (3, 2)]
+    # the reverse pair's precomputed flow is the flow_preds row of (l, k)
+    stored = np.load(train.precomputed_flow_path(1))
+    np.testing.assert_array_equal(train.load_precomputed_flow(1), stored[1])
 
 
 def test_datamodule_absent_without_split_files(tmp_path: Path) -> None:

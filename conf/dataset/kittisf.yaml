@@ -6,6 +6,10 @@ datamodule:
   root: ${paths.data_dir}/kittisf
   flow_method: flowstep3d
   num_points: ${dataset.scale.num_points}
+  # training pairs (null: OGC's (0,1), which validation keeps). Both directions:
+  # OGC's loader returns both flows of a pair and its loss trains frame 2 on the reverse
+  # flow; here frame 2 gets that term from the reverse pair (twice the pairs per epoch)
+  train_view_pairs: [[0, 1], [1, 0]]
   # OGC's decentralize setting for this dataset (mean of both frames subtracted)
   decentralize: true
   batch_size: 4

@@ -5,6 +5,10 @@ datamodule:
   root: ${paths.data_dir}/rooms_single_view_small
   flow_method: flowstep3d
   num_points: ${dataset.scale.num_points}
+  # training pairs (null: OGC's (0,1), (1,2), (2,3), which validation keeps). Both directions:
+  # OGC's loader returns both flows of a pair and its loss trains frame 2 on the reverse
+  # flow; here frame 2 gets that term from the reverse pair (twice the pairs per epoch)
+  train_view_pairs: [[0, 1], [1, 0], [1, 2], [2, 1], [2, 3], [3, 2]]
   # pairs on which flow and motion are scored at test: OGC's six adjacent pairs (its
   # test_flow.py flow evaluation); segmentation keeps its pairs
   test_motion_pairs: [[0, 1], [1, 0], [1, 2], [2, 1], [2, 3], [3, 2]]
@@ -13,8 +17,9 @@ datamodule:
   batch_size: 8
   eval_batch_size: 8
   num_workers: 0
-  # a frame with fewer distinct parts is a data error (docs/reliability.md)
-  min_parts: 2
+  # a frame with fewer distinct parts is a data error (docs/reliability.md); 1 here, as
+  # for OGC-DRSV: one depth camera may see a single object of a room
+  min_parts: 1
   # pairs read at setup to catch bad files early: none | first | all
   validate: first
   seed: ${seed}

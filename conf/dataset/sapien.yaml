@@ -21,8 +21,10 @@ datamodule:
   batch_size: 8
   eval_batch_size: 8
   num_workers: 0
-  # a frame with fewer distinct parts is a data error (docs/reliability.md)
-  min_parts: 2
+  # a frame with fewer distinct parts is a data error (docs/reliability.md); 1 here: the
+  # MultiBodySync clouds are single-camera scans, which may see one part of an object only
+  # (a closed drawer), and OGC and the authors evaluate such frames
+  min_parts: 1
   # pairs read at setup to catch bad files early: none | first | all
   validate: first
   seed: ${seed}

@@ -381,6 +381,10 @@ class PairDataModule(L.LightningDataModule):
     when the protocol scores them on other pairs than the segmentation (SAPIEN: all ordered
     pairs, as MultiBodySync and the paper). :meth:`test_dataloader` then returns two loaders,
     the segmentation pairs first; None keeps one loader for both.
+    ``train_view_pairs``: the training split's frame pairs only (validation keeps the split's
+    own). OGC's loaders return both flows of every pair and its loss trains frame 2 on the
+    reverse flow; listing both directions gives each frame 2 that term here (the module reads
+    the reverse pair's flow from the memory), with twice the pairs per epoch.
     """
 
     layout_hint: str = ""
@@ -405,14 +409,16 @@ class PairDataModule(L.LightningDataModule):
         min_parts: int = 2,
         validate: str = "first",
         test_motion_pairs: Sequence[Sequence[int]] | None = None,
+        train_view_pairs: Sequence[Sequence[int]] | None = None,
         **dataset_options: Any,
     ) -> None:
         super().__init__()
-        if test_motion_pairs is not None and self.pairs_option is None:
-            raise ValueError(f"{type(self).__name__} takes no test_motion_pairs")
-        self.test_motion_pairs = (
-            None if test_motion_pairs is None else [(int(k), int(l)) for k, l in test_motion_pairs]
-        )
+        for name, pairs in (("test_motion_pairs", test_motion_pairs),
+                            ("train_view_pairs", train_view_pairs)):  # fmt: skip
+            if pairs is not None and self.pairs_option is None:
+                raise ValueError(f"{type(self).__name__} takes no {name}")
+        self.test_motion_pairs = _int_pairs(test_motion_pairs)
+        self.train_view_pairs = _int_pairs(train_view_pairs)
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         if min_parts < 1:
@@ -490,6 +496,8 @@ class PairDataModule(L.LightningDataModule):
         if split == self.TEST_MOTION:
             split = "test"
             kwargs = {**self.dataset_kwargs(split), self.pairs_option: self.test_motion_pairs}
+        elif split == "train" and self.train_view_pairs is not None:
+            kwargs = {**self.dataset_kwargs(split), self.pairs_option: self.train_view_pairs}
         else:
             kwargs = self.dataset_kwargs(split)
         return self.dataset_class(
@@ -582,6 +590,11 @@ class SplitPairsDataModule(PairDataModule):
     def dataset_kwargs(self, split: str) -> dict[str, Any]:
         pairs = self.test_pairs if split == "test" else self.train_pairs
         return {**self.dataset_options, "pairs": pairs}
+
+
+def _int_pairs(pairs: Sequence[Sequence[int]] | None) -> list[tuple[int, int]] | None:
+    """Config frame pairs as int tuples (None stays None)."""
+    return None if pairs is None else [(int(k), int(l)) for k, l in pairs]
 
 
 def plain_dict(mapping: Mapping[str, Any]) -> dict[str, Any]:

@@ -256,8 +256,6 @@ class SapienDataModule(PairDataModule):
     splits in one subset. Options beyond :class:`PairDataModule`'s (``flow_method``,
     ``num_points``, ...) are those of :class:`SapienDataset`. A generated dataset is written
     into ``subset``.
-    ``train_view_pairs`` replaces the training split's pairs only (``view_pairs`` would change
-    every split's), e.g. both directions of each pair, as OGC's ``flow_preds`` hold them.
     """
 
     layout_hint = LAYOUT_HINT
@@ -269,7 +267,6 @@ class SapienDataModule(PairDataModule):
         root: str,
         subset: str = "mbs-sapien",
         test_subset: str | None = None,
-        train_view_pairs: Sequence[Sequence[int]] | None = None,
         **options: Any,
     ) -> None:
         super().__init__(root, subset=subset, **options)
@@ -284,14 +281,9 @@ class SapienDataModule(PairDataModule):
                 f"SapienDataModule: generated data holds all splits in subset {subset!r}, "
                 f"but test_subset is {self.test_subset!r}; set test_subset to null"
             )
-        self.train_view_pairs = (
-            None if train_view_pairs is None else [(int(k), int(l)) for k, l in train_view_pairs]
-        )
 
     def dataset_kwargs(self, split: str) -> dict[str, Any]:
         kwargs = super().dataset_kwargs(split)
-        if split == "train" and self.train_view_pairs is not None:
-            kwargs["view_pairs"] = self.train_view_pairs
         if split == "test":
             kwargs["subset"] = self.test_subset
         return kwargs
