@@ -232,6 +232,17 @@ def test_scene_averaging():
     assert m2.compute()["RI"] == pytest.approx(2.5 / 3)
 
 
+def test_scenes_whose_crc32_collide_are_averaged_apart():
+    # "plumless" and "buckeroo" share a CRC32: one frame with RI 1, two with RI 0.5 average to
+    # (1 + 0.5) / 2 over two scenes, (1 + 0.5 + 0.5) / 3 if they were keyed as one
+    m = SegmentationMetrics()
+    lab = torch.tensor([[1, 1, 2, 2]])
+    m.update(onehot_masks([0, 0, 1, 1], 2), lab, ["plumless"])
+    m.update(onehot_masks([0, 0, 0, 0], 2).repeat(2, 1, 1), lab.repeat(2, 1),
+             ["buckeroo", "buckeroo"])
+    assert m.compute()["RI"] == pytest.approx(0.75)
+
+
 # ---------------------------------------------------------------- against the slow reference
 @pytest.mark.parametrize("thresh", [0, 12])
 @pytest.mark.parametrize("quirk", [False, True])

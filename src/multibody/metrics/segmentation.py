@@ -46,7 +46,7 @@ Deviations, all of which leave OGC's numbers unchanged on well-formed input:
 
 from __future__ import annotations
 
-import zlib
+import hashlib
 from collections.abc import Sequence
 
 import numpy as np
@@ -251,8 +251,11 @@ def panoptic_quality_f1(
 
 
 def scene_key(scene_id: str) -> int:
-    """A stable non-negative integer for a scene id string (CRC32), so it can live in a tensor."""
-    return zlib.crc32(scene_id.encode("utf-8"))
+    """A stable non-negative int64 for a scene id string, so it can live in a tensor: 63 bits of
+    its BLAKE2b digest (with 32-bit CRC32, two of 1000 scenes would share a key, and so a
+    per-scene mIoU average, with probability 1e-4; with 63 bits, 5e-14)."""
+    digest = hashlib.blake2b(scene_id.encode("utf-8"), digest_size=8).digest()
+    return int.from_bytes(digest, "little") & (2**63 - 1)
 
 
 def scene_average(values: np.ndarray, scenes: np.ndarray) -> float:
