@@ -12,6 +12,7 @@ from multibody.geometry.rotations import axis_angle_to_matrix, rigid_flow
 from multibody.training.callbacks import ConsensusReweighting, OnlineFlowUpdate
 from multibody.training.losses import (
     SmoothnessConfig,
+    SupervisedLoss,
     UnsupervisedLoss,
     dynamic_loss,
     match_slots_to_labels,
@@ -182,6 +183,36 @@ def test_hungarian_slot_matching():
     assert match_slots_to_labels(masks, labels).tolist() == [[2, 2, 0, 0, 0, 3]]
 
 
+def test_pair_slot_matching_gives_an_instance_one_slot_in_both_frames():
+    # frame 1 alone would put instance 3 in slot 0 and 7 in slot 1; frame 2 puts them the
+    # other way round, more clearly; instance 9 is seen in frame 2 only
+    labels1 = torch.tensor([[3, 3, 7, 7]])
+    labels2 = torch.tensor([[3, 3, 7, 7, 9, 9]])
+    masks1 = torch.tensor([[[0.6, 0.4, 0.0], [0.6, 0.4, 0.0], [0.4, 0.6, 0.0], [0.4, 0.6, 0.0]]])
+    masks2 = torch.zeros(1, 6, 3)
+    masks2[0, :2, 1] = masks2[0, 2:4, 0] = masks2[0, 4:, 2] = 1.0
+    alone1 = match_slots_to_labels(masks1, labels1)
+    assert alone1.tolist() == [[0, 0, 1, 1]]
+    target1, target2 = match_slots_to_labels(masks1, labels1, masks2, labels2)
+    assert target1.tolist() == [[1, 1, 0, 0]] and target2.tolist() == [[1, 1, 0, 0, 2, 2]]
+
+
+def test_supervised_masks_are_scored_against_one_slot_order_for_both_frames():
+    labels = torch.tensor([[1, 1, 1, 1, 2, 2, 2, 2]])
+    slots = torch.tensor([[0, 0, 0, 0, 1, 1, 1, 1]])
+    pts = torch.randn(1, 8, 3, generator=torch.Generator().manual_seed(0))
+    batch = {"pc1": pts, "flow": torch.zeros_like(pts), "segm1": labels, "segm2": labels}
+    out = {"masks1": torch.nn.functional.one_hot(slots, 3).float(),
+           "rot": torch.eye(3).expand(1, 3, 3, 3), "trans": torch.zeros(1, 3, 3),
+           "rot_logits": torch.zeros(1, 3, 60)}  # fmt: skip
+    loss = SupervisedLoss()
+    same = loss(batch, {**out, "masks2": out["masks1"]})
+    assert same["ce"].item() < 1e-6 and same["dice"].item() < 0.2
+    # frame 2 with the parts in swapped slots: each frame alone would match perfectly
+    swapped = loss(batch, {**out, "masks2": torch.nn.functional.one_hot(1 - slots, 3).float()})
+    assert swapped["ce"].item() > 5.0
+
+
 def test_sample_step_decay_schedule():
     opt = torch.optim.Adam([torch.nn.Parameter(torch.zeros(1))], lr=1e-3)
     sched = sample_step_decay(opt, batch_size=10, every_samples=100, gamma=0.5, min_lr=2e-4)
@@ -193,6 +224,17 @@ def test_sample_step_decay_schedule():
     assert lrs[0] == pytest.approx(1e-3)
     assert lrs[10] == pytest.approx(5e-4)
     assert lrs[39] == pytest.approx(2e-4)  # floored
+
+
+def test_sample_step_decay_counts_the_samples_of_every_process(monkeypatch):
+    monkeypatch.setattr(torch.distributed, "is_initialized", lambda: True)
+    monkeypatch.setattr(torch.distributed, "get_world_size", lambda: 2)
+    opt = torch.optim.Adam([torch.nn.Parameter(torch.zeros(1))], lr=1e-3)
+    sched = sample_step_decay(opt, batch_size=10, every_samples=100, gamma=0.5)
+    for _ in range(5):  # 5 steps x 10 samples x 2 processes
+        opt.step()
+        sched.step()
+    assert opt.param_groups[0]["lr"] == pytest.approx(5e-4)
 
 
 def test_dynamic_loss_forms_mixture_and_per_slot():

@@ -348,24 +348,39 @@ class UnsupervisedLoss(nn.Module):
         return self.smooth_weight if self.smoothness_started(samples) else 0.0
 
 
-def match_slots_to_labels(masks: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+def match_slots_to_labels(
+    masks: torch.Tensor, labels: torch.Tensor, *more: torch.Tensor
+) -> torch.Tensor | tuple[torch.Tensor, ...]:
     """Hungarian assignment of slots to ground-truth instances by soft IoU.
 
     masks: (B, N, S); labels: (B, N) int. Returns per point the slot index its instance is
     assigned to, (B, N) long. Instances beyond S share the slot of their best soft IoU.
+    ``more`` = masks2, labels2 (the pair's other frame, same labels for the same instance):
+    one assignment for both frames, on the sum of their IoUs, returned as (target1, target2),
+    so that an instance takes the same slot in both frames, as the motion head, which pairs
+    slot s of frame 1 with slot s of frame 2, needs.
     """
-    targets = []
-    for m, lab in zip(masks.detach(), labels, strict=True):
-        ids, inverse = torch.unique(lab, return_inverse=True)
-        onehot = F.one_hot(inverse, len(ids)).to(m.dtype)  # (N, K)
-        inter = onehot.T @ m  # (K, S)
-        union = onehot.sum(0)[:, None] + m.sum(0)[None, :] - inter
-        iou = (inter / union.clamp_min(1e-8)).cpu().numpy()
+    frames = [(masks, labels), *zip(more[::2], more[1::2], strict=True)]
+    targets: list[list[torch.Tensor]] = [[] for _ in frames]
+    for b in range(masks.shape[0]):
+        ids = torch.unique(torch.cat([lab[b] for _, lab in frames]))
+        iou = 0.0
+        inverses = []
+        for m, lab in frames:
+            inverse = torch.searchsorted(ids, lab[b])
+            onehot = F.one_hot(inverse, len(ids)).to(m.dtype)  # (N, K)
+            inter = onehot.T @ m[b].detach()  # (K, S)
+            union = onehot.sum(0)[:, None] + m[b].detach().sum(0)[None, :] - inter
+            iou = iou + (inter / union.clamp_min(1e-8)).cpu().numpy()
+            inverses.append(inverse)
         rows, cols = linear_sum_assignment(-iou)
         slot_of = np.argmax(iou, axis=1)
         slot_of[rows] = cols
-        targets.append(torch.as_tensor(slot_of, device=lab.device)[inverse])
-    return torch.stack(targets)
+        slot_of = torch.as_tensor(slot_of, device=labels.device)
+        for target, inverse in zip(targets, inverses, strict=True):
+            target.append(slot_of[inverse])
+    stacked = tuple(torch.stack(target) for target in targets)
+    return stacked if more else stacked[0]
 
 
 class SupervisedLoss(nn.Module):
@@ -390,8 +405,8 @@ class SupervisedLoss(nn.Module):
         self.trans_weight = trans_weight
         self.rot_ce_weight = rot_ce_weight
 
-    def mask_terms(self, masks: torch.Tensor, labels: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        target = match_slots_to_labels(masks, labels)
+    def mask_terms(self, masks: torch.Tensor, target: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """Cross-entropy and dice of masks (B, N, S) against slot targets (B, N)."""
         onehot = F.one_hot(target, masks.shape[-1]).to(masks.dtype)
         ce = -(onehot * masks.clamp_min(1e-8).log()).sum(-1).mean()
         inter = (onehot * masks).sum(1)
@@ -403,12 +418,12 @@ class SupervisedLoss(nn.Module):
     def forward(self, batch: dict, out: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         pc1 = batch["pc1"]
         target = pc1 + batch["flow"]
-        ce1, dice1 = self.mask_terms(out["masks1"], batch["segm1"])
-        ce2, dice2 = self.mask_terms(out["masks2"], batch["segm2"])
+        target1, target2 = match_slots_to_labels(out["masks1"], batch["segm1"],
+                                                 out["masks2"], batch["segm2"])  # fmt: skip
+        ce1, dice1 = self.mask_terms(out["masks1"], target1)
+        ce2, dice2 = self.mask_terms(out["masks2"], target2)
         ce, dice = 0.5 * (ce1 + ce2), 0.5 * (dice1 + dice2)
-        gt_slots = F.one_hot(
-            match_slots_to_labels(out["masks1"], batch["segm1"]), out["masks1"].shape[-1]
-        ).to(pc1.dtype)
+        gt_slots = F.one_hot(target1, out["masks1"].shape[-1]).to(pc1.dtype)
         rot_k, _ = weighted_kabsch(pc1, target, gt_slots.transpose(1, 2))
         rot, trans = motion_loss(out["rot"], out["trans"], rot_k, pc1, target, gt_slots)
         rot_ce = rotation_classification_loss(out["rot_logits"], rot_k, gt_slots)
