@@ -96,6 +96,19 @@ def test_datamodule_batches(kitti: Path) -> None:
     assert batch["aug_rot"].shape == (2, 3, 3) and batch["scene"] == ["000002", "000002"]
 
 
+def test_datamodule_trains_both_directions_and_validates_on_ogcs_pair(kitti: Path) -> None:
+    dm = KITTISFDataModule(str(kitti), num_points=N, train_view_pairs=[[0, 1], [1, 0]])
+    train, val = dm.dataset("train"), dm.dataset("val")
+    assert [(p.scene, p.k, p.l) for p in train.pairs] == [
+        ("000000", 0, 1), ("000000", 1, 0), ("000001", 0, 1), ("000001", 1, 0)
+    ]
+    assert [(p.k, p.l) for p in val.pairs] == [(0, 1), (0, 1)]
+    # the reverse pair: pc2 with its ground-truth flow2 and the precomputed flow2
+    folder, preds = kitti / "data" / "000000", kitti / "flow_preds" / "flowstep3d" / "000000"
+    np.testing.assert_array_equal(train[1]["flow"].numpy(), np.load(folder / "flow2.npy"))
+    np.testing.assert_array_equal(train.load_precomputed_flow(1), np.load(preds / "flow2.npy"))
+
+
 def _break(root: Path, what: str) -> None:
     folder = root / "data" / "000000"
     if what == "split":

@@ -4,8 +4,10 @@
 # (252 steps, at most 4 minutes): enough for the unsupervised objective to start training (its
 # smoothness term switches on at step 125), which the 20-object, 60-step budget of the first
 # version never reached. Rooms and traffic: 24 rooms, 20 street scans of 2048 points, 4 epochs
-# or 2 minutes. 3 seeds for the Table 2 learned rows, 1 for the others. The numbers show the
-# method's behaviour at this budget, not the paper's.
+# or 2 minutes; the rooms, trained on both directions of each pair since session 18 (108
+# pairs), stop after about 2 epochs at that cap, before the consensus (epoch 2) acts. 3 seeds for
+# the Table 2 learned rows, 1 for the others. The numbers show the method's behaviour at this
+# budget, not the paper's.
 size: small
 seeds: 3
 other_seeds: 1
@@ -66,7 +68,7 @@ renders:
   dpi: 80
 
 estimate:
-  train: {articulated: 175, rooms: 140, rooms_single_view: 140, traffic: 100}
+  train: {articulated: 175, rooms: 150, rooms_single_view: 150, traffic: 100}
   eval: {articulated: 10, rooms: 15, rooms_single_view: 15, traffic: 15}
   motion_probe: 100
   complexity: 5

@@ -450,7 +450,8 @@ class PairDataModule(L.LightningDataModule):
         if unknown:
             raise TypeError(
                 f"{name}: unknown option(s) {unknown}; besides root, batch sizes, workers, "
-                f"augmentation, seed, generate, min_parts and validate it takes the options of "
+                f"augmentation, seed, generate, min_parts, validate, test_motion_pairs and "
+                f"train_view_pairs it takes the options of "
                 f"{self.dataset_class.__name__}: {sorted(accepted)}"
             )
         return options
@@ -572,7 +573,8 @@ class PairDataModule(L.LightningDataModule):
 class SplitPairsDataModule(PairDataModule):
     """A DataModule whose datasets take ``pairs``: ``test_pairs`` for the test split,
     ``train_pairs`` for train and val (OGC's convention); ``None`` keeps the dataset's
-    default pairs of that split."""
+    default pairs of that split. ``train_view_pairs`` (:class:`PairDataModule`), where set,
+    takes precedence on the training split, so ``train_pairs`` then sets validation's only."""
 
     pairs_option = "pairs"
 

@@ -14,7 +14,8 @@
                                             val 000100-000199; testing uses val.txt
     <root>/flow_preds/<method>/%06d/flow{1,2}.npy   precomputed flow (flow_preds.py)
 
-Pairs follow OGC: training and validation use (0, 1); testing uses (0, 1) and (1, 0).
+Pairs follow OGC: training and validation use (0, 1); testing uses (0, 1) and (1, 0). The
+configs train on both (``train_view_pairs``), so that pc2 gets OGC's loss term on ``flow2``.
 Clouds are de-centred (mean of both frames subtracted) like OGC's ``decentralize: True``.
 A point count other than ``num_points`` is an error (flow memory is indexed by point).
 """

@@ -13,7 +13,9 @@
 GT flow of a point p of object k from frame a to frame b: ``pose_b[k] pose_a[k]^-1 p - p``.
 OGC-DRSV has the same layout (points seen by one depth camera), so the same classes load it.
 
-Pairs follow OGC: training and validation use (0, 1), (1, 2), (2, 3); testing adds (3, 2).
+Pairs follow OGC: training and validation use (0, 1), (1, 2), (2, 3); testing adds (3, 2). The
+configs train on both directions of each (``train_view_pairs``), so that every frame 2 gets
+OGC's loss term on the reverse flow.
 A point count other than ``num_points`` is an error rather than a silent resample, because
 the flow memory and the precomputed flow files are indexed by point.
 """

@@ -122,7 +122,8 @@ class MultibodyModule(L.LightningModule):
                     f"{source} holds the flow memory of {saved_flow.shape[0]} pairs x "
                     f"{saved_flow.shape[1]} points, but this run's training split has "
                     f"{self.flow_memory.num_pairs} x {self.flow_memory.num_points}: resume on "
-                    "the dataset (and num_points) the checkpoint was trained on"
+                    "the dataset, num_points and training pairs (dataset.datamodule."
+                    "train_view_pairs) the checkpoint was trained on"
                 )
         if trainer is not None and trainer.state.fn == "fit" and "multibody_rng" in checkpoint:
             restore_rng_state(checkpoint["multibody_rng"])
