@@ -98,12 +98,14 @@ def test_unknown_datamodule_options_are_refused(tmp_path: Path) -> None:
         KITTISFDataModule(str(tmp_path), view_pairs=[(0, 1)])
     with pytest.raises(TypeError, match="takes no dataset options"):
         PairDataModule(str(tmp_path), num_points=64)
-    dm = KITTISFDataModule(str(tmp_path), num_points=64, split_files={"train": "a.txt"})
+    dm = KITTISFDataModule(str(tmp_path), num_points=64, split_files={"train": "a.txt"},
+                           generate={"kind": "traffic", "scenes": 1, "seed": 0})
     assert dm.batch_size == 4 and dm.dataset_options["num_points"] == 64
     assert not dm.is_present()
     (tmp_path / "splits").mkdir()
     (tmp_path / "splits" / "a.txt").write_text("000000")
-    assert dm.is_present()  # the configured split files, not the default ones
+    # generated data is there once the configured split files are, not the default ones
+    assert dm.is_present()
 
 
 def test_cli_writes_the_requested_scenes(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -10,7 +10,7 @@ import torch
 
 from multibody.data.common import DataFormatError
 from multibody.data.flow_preds import write_kitti_flows
-from multibody.data.kittisf import KITTISFDataModule, KITTISFDataset
+from multibody.data.kittisf import OGC_SPLITS, KITTISFDataModule, KITTISFDataset
 from tests.data_fixtures import assert_error_names, first_item
 
 N = 48
@@ -111,7 +111,7 @@ def test_datamodule_trains_both_directions_and_validates_on_ogcs_pair(kitti: Pat
 
 def _break(root: Path, what: str) -> None:
     folder = root / "data" / "000000"
-    if what == "split":
+    if what == "split":  # read as mine.txt below: no built-in list stands in for that name
         (root / "splits" / "train.txt").unlink()
     elif what == "scene":
         (root / "splits" / "train.txt").write_text("000000\n000042\n")
@@ -135,7 +135,7 @@ def _break(root: Path, what: str) -> None:
 @pytest.mark.parametrize(
     ("what", "names"),
     [
-        ("split", ["splits/train.txt", "missing split file"]),
+        ("split", ["splits/mine.txt", "missing split file"]),
         ("scene", ["train.txt", "000042", "without a folder"]),
         ("count", ["pc1.npy", f"expected {N} points"]),
         ("inf", ["pc2.npy", "NaN or inf"]),
@@ -147,9 +147,38 @@ def _break(root: Path, what: str) -> None:
 )
 def test_bad_input_names_file_and_problem(kitti: Path, what: str, names: list[str]) -> None:
     _break(kitti, what)
-    assert_error_names(
-        names, lambda: first_item(KITTISFDataset(kitti, "train", num_points=N), what == "preds")
-    )
+    files = {"train": "mine.txt", "val": "val.txt", "test": "val.txt"} if what == "split" else {}
+    assert_error_names(names, lambda: first_item(
+        KITTISFDataset(kitti, "train", num_points=N, **({"split_files": files} if files else {})),
+        what == "preds",
+    ))
+
+
+def test_missing_split_files_mean_ogcs_lists(kitti: Path, tmp_path: Path) -> None:
+    """OGC's data carries no split files (its loader reads them from its code tree): without
+    ``<root>/splits`` the loader uses OGC's train 000000-000099 and val 000100-000199; a
+    file there, or an absolute path, takes precedence."""
+    assert OGC_SPLITS["train.txt"][0] == "000000" and OGC_SPLITS["train.txt"][-1] == "000099"
+    assert OGC_SPLITS["val.txt"] == tuple(f"{i:06d}" for i in range(100, 200))
+    (tmp_path / "lists").mkdir()  # the fixture's own train list, kept as an absolute path
+    (kitti / "splits" / "train.txt").rename(tmp_path / "lists" / "train.txt")
+    (kitti / "splits" / "val.txt").unlink()
+    # a scene folder the built-in list names but the data lacks is an error naming both
+    missing = r"OGC's split train.txt \(no .*splits/train.txt\) lists 96 .*folder.*'000004"
+    with pytest.raises(DataFormatError, match=missing):
+        KITTISFDataset(kitti, "train", num_points=N)
+    for i in range(200):
+        (kitti / "data" / f"{i:06d}").mkdir(exist_ok=True)
+    assert KITTISFDataset(kitti, "train", num_points=N).scenes == list(OGC_SPLITS["train.txt"])
+    test = KITTISFDataset(kitti, "test", num_points=N)
+    assert test.scenes == list(OGC_SPLITS["val.txt"]) and len(test.pairs) == 200
+    own = KITTISFDataset(kitti, "train", num_points=N, split_files={
+        "train": str(tmp_path / "lists" / "train.txt"), "val": "val.txt", "test": "val.txt"})
+    assert own.scenes == TRAIN
+    # real data (no generate) is present without split files; generated data needs them
+    assert KITTISFDataModule(str(kitti), num_points=N).is_present()
+    generated = {"kind": "traffic", "scenes": 2, "seed": 0}
+    assert not KITTISFDataModule(str(kitti), num_points=N, generate=generated).is_present()
 
 
 def test_missing_root_and_bad_pairs(tmp_path: Path, kitti: Path) -> None:

@@ -1,6 +1,8 @@
 # KITTI-SF as processed and downsampled by OGC (data/README.md):
-# <root>/data/%06d/{pc1,pc2,segm1,segm2,flow1,flow2}.npy, <root>/splits/{train,val}.txt
-# (copy OGC's data_prepare/kittisf/splits); testing uses val.txt as OGC does.
+# <root>/data/%06d/{pc1,pc2,segm1,segm2,flow1,flow2}.npy; optional <root>/splits/{train,val}.txt
+# (without them OGC's lists: train 000000-000099, val 000100-000199); testing uses val.txt as
+# OGC does. split_files: {train: ..., val: ..., test: ...} names other lists (absolute or
+# under <root>/splits).
 datamodule:
   _target_: multibody.data.kittisf.KITTISFDataModule
   root: ${paths.data_dir}/kittisf

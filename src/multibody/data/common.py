@@ -95,13 +95,18 @@ def read_split(path: Path, data_dir: Path | None = None) -> list[str]:
     if not names:
         raise DataFormatError(f"split file {path} lists no scenes")
     if data_dir is not None:
-        missing = [name for name in names if not (data_dir / name).is_dir()]
-        if missing:
-            raise DataFormatError(
-                f"{path} lists {len(missing)} scene(s) without a folder under {data_dir}, "
-                f"e.g. {missing[0]!r}"
-            )
+        require_scene_dirs(names, data_dir, str(path))
     return names
+
+
+def require_scene_dirs(names: Sequence[str], data_dir: Path, source: str) -> None:
+    """Raise unless every scene of ``names`` (listed by ``source``) has a folder in ``data_dir``."""
+    missing = [name for name in names if not (data_dir / name).is_dir()]
+    if missing:
+        raise DataFormatError(
+            f"{source} lists {len(missing)} scene(s) without a folder under {data_dir}, "
+            f"e.g. {missing[0]!r}"
+        )
 
 
 def decentre(pc1: np.ndarray, pc2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

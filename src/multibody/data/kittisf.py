@@ -9,9 +9,11 @@
     <root>/data/%06d/flow2.npy              (N, 3) GT flow of pc2 towards frame 1
     <root>/processed/%06d/{pc1,pc2,segm}.npy   full clouds in correspondence (pc2 = pc1 + flow),
                                             one label array for both (not read here)
-    <root>/splits/{train,val}.txt           one scene id a line; OGC ships these in its code
-                                            (``data_prepare/kittisf/splits``): train 000000-000099,
-                                            val 000100-000199; testing uses val.txt
+    <root>/splits/{train,val}.txt           optional: one scene id a line. OGC ships these in its
+                                            code tree (``data_prepare/kittisf/splits``), not with
+                                            the data: train 000000-000099, val 000100-000199;
+                                            without them the loader uses those lists (built in).
+                                            Testing uses val.txt
     <root>/flow_preds/<method>/%06d/flow{1,2}.npy   precomputed flow (flow_preds.py)
 
 Pairs follow OGC: training and validation use (0, 1); testing uses (0, 1) and (1, 0). The
@@ -22,6 +24,7 @@ A point count other than ``num_points`` is an error (flow memory is indexed by p
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -38,17 +41,46 @@ from multibody.data.common import (
     pair_keys,
     read_split,
     require_dir,
+    require_scene_dirs,
 )
 from multibody.data.flow_preds import kitti_flow_path, read_kitti_flow
+
+log = logging.getLogger(__name__)
 
 TRAIN_PAIRS: tuple[tuple[int, int], ...] = ((0, 1),)
 TEST_PAIRS: tuple[tuple[int, int], ...] = ((0, 1), (1, 0))
 #: Split name -> file under ``<root>/splits`` (OGC evaluates KITTI-SF on its val list).
 SPLIT_FILES: dict[str, str] = {"train": "train.txt", "val": "val.txt", "test": "val.txt"}
+#: OGC's split lists (``data_prepare/kittisf/splits/{train,val}.txt`` of its code tree, which
+#: its loader reads by path): what a split file of these names means when ``<root>/splits``
+#: does not hold it, as OGC's downloads of the data carry no split files.
+OGC_SPLITS: dict[str, tuple[str, ...]] = {
+    "train.txt": tuple(f"{i:06d}" for i in range(100)),
+    "val.txt": tuple(f"{i:06d}" for i in range(100, 200)),
+}
 LAYOUT_HINT = (
-    "<root>/data/%06d/{pc1,pc2,segm1,segm2,flow1,flow2}.npy (OGC's downsampled KITTI-SF) and "
-    "<root>/splits/{train,val}.txt (one id a line; OGC's data_prepare/kittisf/splits)"
+    "<root>/data/%06d/{pc1,pc2,segm1,segm2,flow1,flow2}.npy (OGC's downsampled KITTI-SF), "
+    "optionally <root>/splits/{train,val}.txt (one id a line; default OGC's "
+    "data_prepare/kittisf/splits: train 000000-000099, val 000100-000199)"
 )
+
+
+def split_file_path(root: Path, name: str | Path) -> Path:
+    """Where split file ``name`` is read from: as given when absolute, else ``<root>/splits``."""
+    path = Path(name)
+    return path if path.is_absolute() else root / "splits" / path
+
+
+def read_kittisf_split(root: Path, name: str | Path) -> list[str]:
+    """Scene ids of split file ``name`` (:func:`split_file_path`); OGC's list of that name
+    (:data:`OGC_SPLITS`) when the file is not there. Every scene needs ``<root>/data/<id>``."""
+    path = split_file_path(root, name)
+    if path.is_file() or str(name) not in OGC_SPLITS:
+        return read_split(path, root / "data")
+    names = list(OGC_SPLITS[str(name)])
+    log.info("%s not found: using OGC's %s (%s-%s)", path, name, names[0], names[-1])
+    require_scene_dirs(names, root / "data", f"OGC's split {name} (no {path})")
+    return names
 
 
 class KITTISFDataset(PairDataset):
@@ -78,7 +110,7 @@ class KITTISFDataset(PairDataset):
         self.flow_method = flow_method
         self.num_points = num_points
         self.decentralize = decentralize
-        self.scenes = read_split(self.root / "splits" / split_files[split], self.root / "data")
+        self.scenes = read_kittisf_split(self.root, split_files[split])
         if pairs is None:
             pairs = TEST_PAIRS if split == "test" else TRAIN_PAIRS
         self.pairs = pair_keys(self.scenes, pairs)
@@ -134,5 +166,9 @@ class KITTISFDataModule(SplitPairsDataModule):
         super().__init__(root, batch_size=batch_size, **options)
 
     def is_present(self) -> bool:
+        """Real data (no ``generate``): its ``data`` folder, as OGC's lists stand in for missing
+        split files. Generated data: its split files too, which the generator writes last."""
         split_files = self.dataset_options.get("split_files", SPLIT_FILES)
-        return all((self.root / "splits" / name).is_file() for name in split_files.values())
+        if self.generate is None:
+            return (self.root / "data").is_dir()
+        return all(split_file_path(self.root, name).is_file() for name in split_files.values())
