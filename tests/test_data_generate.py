@@ -98,6 +98,10 @@ def test_unknown_datamodule_options_are_refused(tmp_path: Path) -> None:
         KITTISFDataModule(str(tmp_path), view_pairs=[(0, 1)])
     with pytest.raises(TypeError, match="takes no dataset options"):
         PairDataModule(str(tmp_path), num_points=64)
+    for options in ({"train_pairs": [[0, 1, 2]]}, {"test_pairs": [[0]]},
+                    {"train_view_pairs": [[0, 1], [1]]}):
+        with pytest.raises(ValueError, match=r"two frame indices \(k, l\), got \[\["):
+            KITTISFDataModule(str(tmp_path), **options)
     dm = KITTISFDataModule(str(tmp_path), num_points=64, split_files={"train": "a.txt"},
                            generate={"kind": "traffic", "scenes": 1, "seed": 0})
     assert dm.batch_size == 4 and dm.dataset_options["num_points"] == 64

@@ -591,8 +591,8 @@ class SplitPairsDataModule(PairDataModule):
         **options: Any,
     ) -> None:
         super().__init__(root, **options)
-        self.train_pairs = None if train_pairs is None else [tuple(p) for p in train_pairs]
-        self.test_pairs = None if test_pairs is None else [tuple(p) for p in test_pairs]
+        self.train_pairs = _int_pairs(train_pairs)
+        self.test_pairs = _int_pairs(test_pairs)
 
     def dataset_kwargs(self, split: str) -> dict[str, Any]:
         pairs = self.test_pairs if split == "test" else self.train_pairs
@@ -600,8 +600,13 @@ class SplitPairsDataModule(PairDataModule):
 
 
 def _int_pairs(pairs: Sequence[Sequence[int]] | None) -> list[tuple[int, int]] | None:
-    """Config frame pairs as int tuples (None stays None)."""
-    return None if pairs is None else [(int(k), int(l)) for k, l in pairs]
+    """Config frame pairs as int tuples (None stays None); anything but two frames is an error."""
+    if pairs is None:
+        return None
+    bad = [list(p) for p in pairs if len(p) != 2]
+    if bad:
+        raise ValueError(f"a frame pair is two frame indices (k, l), got {bad}")
+    return [(int(k), int(l)) for k, l in pairs]
 
 
 def plain_dict(mapping: Mapping[str, Any]) -> dict[str, Any]:

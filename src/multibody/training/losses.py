@@ -349,18 +349,23 @@ class UnsupervisedLoss(nn.Module):
 
 
 def match_slots_to_labels(
-    masks: torch.Tensor, labels: torch.Tensor, *more: torch.Tensor
-) -> torch.Tensor | tuple[torch.Tensor, ...]:
+    masks: torch.Tensor,
+    labels: torch.Tensor,
+    masks2: torch.Tensor | None = None,
+    labels2: torch.Tensor | None = None,
+) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
     """Hungarian assignment of slots to ground-truth instances by soft IoU.
 
     masks: (B, N, S); labels: (B, N) int. Returns per point the slot index its instance is
     assigned to, (B, N) long. Instances beyond S share the slot of their best soft IoU.
-    ``more`` = masks2, labels2 (the pair's other frame, same labels for the same instance):
+    With ``masks2, labels2`` (the pair's other frame, same labels for the same instance):
     one assignment for both frames, on the sum of their IoUs, returned as (target1, target2),
     so that an instance takes the same slot in both frames, as the motion head, which pairs
     slot s of frame 1 with slot s of frame 2, needs.
     """
-    frames = [(masks, labels), *zip(more[::2], more[1::2], strict=True)]
+    if (masks2 is None) != (labels2 is None):
+        raise ValueError("match_slots_to_labels: give both masks2 and labels2, or neither")
+    frames = [(masks, labels)] if masks2 is None else [(masks, labels), (masks2, labels2)]
     targets: list[list[torch.Tensor]] = [[] for _ in frames]
     for b in range(masks.shape[0]):
         ids = torch.unique(torch.cat([lab[b] for _, lab in frames]))
@@ -380,7 +385,7 @@ def match_slots_to_labels(
         for target, inverse in zip(targets, inverses, strict=True):
             target.append(slot_of[inverse])
     stacked = tuple(torch.stack(target) for target in targets)
-    return stacked if more else stacked[0]
+    return stacked if masks2 is not None else stacked[0]
 
 
 class SupervisedLoss(nn.Module):
