@@ -231,6 +231,21 @@ def test_train_tests_the_checkpoint_test_ckpt_names(which, tmp_path):
     )
 
 
+def test_metrics_say_when_the_time_cap_ended_training(tmp_path):
+    """A run that trainer.max_time stops before max_epochs records time_limit_reached 1 (the
+    study names such runs: a slower machine trains them less); one that ends by its epochs 0."""
+    from tests.helpers import NO_LOGGER, TINY_NET, train_tiny
+
+    data = make_data(tmp_path)
+    base = (*NO_LOGGER, *TINY_NET, "trainer.max_epochs=3", "test=true",
+            "+trainer.limit_test_batches=1", "test_ckpt=last")
+    for name, cap, reached, epoch in (("capped", "00:00:00:00", 1.0, 0),
+                                      ("uncapped", "00:01:00:00", 0.0, 2)):
+        out = train_tiny(tmp_path / name, data, (*base, f"trainer.max_time={cap}"))
+        metrics = json.loads((out / "metrics.json").read_text())
+        assert (metrics["time_limit_reached"], metrics["tested_epoch"]) == (reached, epoch)
+
+
 def test_an_unknown_test_ckpt_is_refused_before_training(tmp_path):
     cfg = compose_config(["test_ckpt=first", *FAST], tmp_path)
     with pytest.raises(ValueError, match="test_ckpt must be one of"):

@@ -328,3 +328,40 @@ def test_document_names_runs_tested_before_the_strategy_acted(tmp_path):
     note = " ".join(early_checkpoint_note([early, late], 2, "the consensus started"))
     assert "`abl_point_inv` seed 10 (epoch 0)" in note and "ours_unsup" not in note
     assert early_checkpoint_note([late], 2, "the consensus started") == []
+
+
+def test_document_names_runs_their_time_cap_stopped_and_the_plan_can_drop_the_caps(tmp_path):
+    """A run whose trainer.max_time ended it before max_epochs is named with its epochs; runs
+    that do not record the flag (older ones) are left out; ``time_caps=False`` plans every
+    training run without its cap and leaves the rest of its command alone."""
+    from multibody.reproduce.document import time_cap_note
+    from multibody.reproduce.study import Job
+
+    def trained(row: str, **metrics: float) -> Job:
+        job = Job("train", "rooms", row, 10, (), tmp_path / row)
+        log = job.run_dir / "csv" / "version_0"
+        log.mkdir(parents=True)
+        (log / "metrics.csv").write_text("epoch,train/loss_epoch\n0,1.0\n1,0.9\n")
+        (job.run_dir / ".hydra").mkdir()
+        (job.run_dir / ".hydra" / "config.yaml").write_text("trainer:\n  max_epochs: 4\n")
+        (job.run_dir / "metrics.json").write_text(json.dumps({"AP": 0.2, **metrics}))
+        (job.run_dir / "job.json").write_text(json.dumps({"plan": job.command()}))
+        return job
+
+    capped = trained("ours_unsup", time_limit_reached=1.0)
+    full, old = trained("ours_sup", time_limit_reached=0.0), trained("ogc_style")
+    note = " ".join(time_cap_note([capped, full, old, capped]))
+    assert "1 of 2 training runs: `rooms/ours_unsup` seed 10 (2 of 4 epochs)" in note
+    assert "ours_sup" not in note and "ogc_style" not in note and "--no-time-caps" in note
+    assert "no run reached its cap" in time_cap_note([full, old])[0]
+    assert time_cap_note([old]) == []
+
+    cfg = load_study_config("small")
+    capped_plan = unique_jobs(Planner(cfg, tmp_path / "a").plan(GROUPS))
+    free_plan = unique_jobs(Planner(cfg, tmp_path / "a", time_caps=False).plan(GROUPS))
+    assert any("trainer.max_time" in o for j in capped_plan for o in j.overrides)
+    assert len(capped_plan) == len(free_plan)
+    for a, b in zip(capped_plan, free_plan, strict=True):
+        assert not any(o.startswith("trainer.max_time=") for o in b.overrides)
+        assert [o for o in a.overrides if not o.startswith("trainer.max_time=")] == list(
+            b.overrides)

@@ -4,10 +4,14 @@
 # (252 steps, at most 4 minutes): enough for the unsupervised objective to start training (its
 # smoothness term switches on at step 125), which the 20-object, 60-step budget of the first
 # version never reached. Rooms and traffic: 24 rooms, 20 street scans of 2048 points, 4 epochs
-# or 2 minutes; the rooms, trained on both directions of each pair since session 18 (108
-# pairs), stop after about 2 epochs at that cap, before the consensus (epoch 2) acts. 3 seeds for
-# the Table 2 learned rows, 1 for the others. The numbers show the method's behaviour at this
-# budget, not the paper's.
+# (the rooms at most 6 minutes: both directions of each pair, 108 pairs, since session 18;
+# 2 minutes stopped them after 2 epochs, before the consensus of epoch 2 acted; the street
+# scans at most 2). 3 seeds for the Table 2 learned rows, 1 for the others. The numbers show
+# the method's behaviour at this budget, not the paper's.
+#
+# The wall-clock caps are guards, about 1.3-1.7x what the runs take on the reference machine:
+# a run they stop trained as far as its machine's speed allowed, so the document's header
+# names every such run; `--no-time-caps` drops them (full epochs on any machine).
 size: small
 seeds: 3
 other_seeds: 1
@@ -16,6 +20,7 @@ overrides:
   train:
     - trainer.max_epochs=4
     # a wall-clock cap per run, so that the study's total stays bounded on a slower machine
+    # (the document names the runs it stopped)
     - trainer.max_time=00:00:02:00
     # test the weights after the whole budget: at 4 epochs the unsupervised rows' validation
     # AP often peaks at epoch 0, before the online update (epoch 1) and the consensus
@@ -29,6 +34,12 @@ overrides:
     articulated:
       - trainer.max_time=00:00:04:00
       - model.module.optimizer.lr=1.0e-3
+    # 4 epochs of 108 pairs: about 2.5 (ours_sup) to 3.5 (ours_unsup) minutes on the reference
+    # machine, from the 2026-12-17 run at half the pairs
+    rooms:
+      - trainer.max_time=00:00:06:00
+    rooms_single_view:
+      - trainer.max_time=00:00:06:00
   datasets:
     # the demo's data (data/articulated_small, shared with `make train`)
     articulated: []
@@ -68,8 +79,8 @@ renders:
   dpi: 80
 
 estimate:
-  train: {articulated: 175, rooms: 150, rooms_single_view: 150, traffic: 100}
-  eval: {articulated: 10, rooms: 15, rooms_single_view: 15, traffic: 15}
+  train: {articulated: 175, rooms: 200, rooms_single_view: 200, traffic: 60}
+  eval: {articulated: 8, rooms: 15, rooms_single_view: 15, traffic: 15}
   motion_probe: 100
   complexity: 5
   data: {articulated: 30, rooms: 60, rooms_single_view: 60, traffic: 60}

@@ -1,5 +1,5 @@
 """``python scripts/reproduce.py --size small|full [--seeds N] [--out DIR] [--doc PATH]
-[--only GROUP,...] [--data-dir DIR] [--dry-run]``
+[--only GROUP,...] [--data-dir DIR] [--no-time-caps] [--dry-run]``
 
 Plans the study of ``conf/reproduce/<size>.yaml``, prints the runs left and an estimate of
 their time, runs them (a run finished with the same command is kept, so an interrupted
@@ -56,6 +56,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         help=f"comma-separated groups to run and write (of {', '.join(GROUPS)})")
     parser.add_argument("--data-dir", default=None,
                         help="folder of the generated datasets (default: paths.data_dir, data/)")
+    parser.add_argument("--no-time-caps", action="store_true",
+                        help="drop the size's wall-clock caps (trainer.max_time): every run "
+                             "trains its full max_epochs, so the numbers do not depend on the "
+                             "machine's speed (the time does)")
     parser.add_argument("--dry-run", action="store_true",
                         help="print the plan and the estimate, run nothing")
     return parser.parse_args(argv)
@@ -67,7 +71,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out or f"logs/reproduce/{args.size}")
     data_dir = Path(args.data_dir).resolve() if args.data_dir else None
     groups = [g.strip() for g in args.only.split(",") if g.strip()]
-    plan = Planner(cfg, out, data_dir).plan(groups, args.seeds)
+    plan = Planner(cfg, out, data_dir, time_caps=not args.no_time_caps).plan(groups, args.seeds)
     jobs = unique_jobs(plan)
     seeds = int(cfg.seeds if args.seeds is None else args.seeds)
     left = jobs_to_run(jobs)

@@ -174,6 +174,35 @@ def tested_epoch(job: Job) -> int | None:
     return None if epoch is None else int(epoch)
 
 
+def time_cap_note(jobs: Sequence[Job]) -> list[str]:
+    """A header line naming the finished training runs whose wall-clock cap
+    (``trainer.max_time``) ended them before ``max_epochs`` (``time_limit_reached`` in their
+    metrics.json), or saying that none of those that record it reached it."""
+    reached = {}
+    for job in jobs:
+        if job.kind == "train" and job.is_done():
+            flag = read_metrics(job.run_dir / "metrics.json").get("time_limit_reached")
+            if flag is not None:
+                reached[job] = bool(flag)
+    capped = [job for job, flag in reached.items() if flag]
+    if not reached:
+        return []
+    if not capped:
+        return ["- Wall-clock caps (`trainer.max_time`): no run reached its cap, every run "
+                "trained its full `trainer.max_epochs`"]
+    names = []
+    for job in capped:
+        cfg, epochs = run_config(job), epochs_trained(job)
+        of = "" if cfg is None else f" of {cfg.trainer.max_epochs}"
+        names.append(f"`{job.dataset}/{job.row}` seed {job.seed} "
+                     f"({'-' if epochs is None else epochs}{of} epochs)")
+    return [f"- **Stopped by their wall-clock cap** (`trainer.max_time`) before "
+            f"`trainer.max_epochs`, {len(capped)} of {len(reached)} training runs: "
+            f"{', '.join(names)}. They trained as far as this machine's speed allowed, so a "
+            "slower machine gives them other numbers; `--no-time-caps` trains every run its "
+            "full epochs"]
+
+
 def early_checkpoint_note(jobs: Sequence[Job], first_epoch: int, what: str) -> list[str]:
     """A sentence naming the finished training runs among ``jobs`` that were tested on a
     checkpoint from before ``first_epoch`` (when ``what`` starts to act), or nothing."""
@@ -393,6 +422,7 @@ class Writer:
             f"- Seeds: {self.seeds} per Table 2 learned row, {self.cfg.other_seeds} per other "
             f"learned row, starting at {self.cfg.seed}; mean ± sample std over seeds",
             f"- Training budget (and tested checkpoint) per run: {self.budgets()}",
+            *time_cap_note([j for jobs in self.res.groups.values() for j in jobs]),
             "- AP, PQ, F1, Pre, Rec, mIoU, RI in percent, EPE3D in scene units (the EPE3D of "
             "a classical baseline is that of the cold-start flow it clusters)", "")
         failed = self.res.failed()

@@ -134,12 +134,18 @@ def seeds_of(cfg: DictConfig, count: int) -> list[int]:
 
 
 class Planner:
-    """Builds the jobs of each group from a study config, with run directories under ``out``."""
+    """Builds the jobs of each group from a study config, with run directories under ``out``.
 
-    def __init__(self, cfg: DictConfig, out: Path, data_dir: Path | None = None) -> None:
+    ``time_caps=False`` drops the size's wall-clock caps (``trainer.max_time``): every run then
+    trains its full ``max_epochs``, so the numbers do not depend on the machine's speed.
+    """
+
+    def __init__(self, cfg: DictConfig, out: Path, data_dir: Path | None = None,
+                 time_caps: bool = True) -> None:
         self.cfg = cfg
         self.out = Path(out)
         self.data_dir = data_dir
+        self.time_caps = time_caps
 
     def base(self, dataset: str) -> list[str]:
         """Overrides every run on ``dataset`` gets: quiet output, the size's data settings."""
@@ -160,6 +166,8 @@ class Planner:
                                *raw(ov.train_common), *raw(ov.train),
                                *raw(ov.train_datasets.get(dataset, [])), *raw(budget),
                                f"seed={seed}"])
+        if not self.time_caps:
+            overrides = [o for o in overrides if o.split("=", 1)[0] != "trainer.max_time"]
         return Job("train", dataset, row, seed, tuple(overrides), self.run_dir(dataset, row, seed))
 
     def baseline(self, dataset: str, model: str) -> Job:

@@ -13,7 +13,7 @@ from typing import Any
 import lightning as L
 import torch
 from hydra.utils import instantiate
-from lightning.pytorch.callbacks import Callback, LearningRateMonitor
+from lightning.pytorch.callbacks import Callback, LearningRateMonitor, Timer
 from omegaconf import DictConfig, OmegaConf
 from rich.console import Console
 from rich.table import Table
@@ -138,6 +138,13 @@ def checkpoint_epoch(path: str | None, trainer: L.Trainer) -> int:
     return int(progress["current"]["started"]) - 1
 
 
+def stopped_by_max_time(trainer: L.Trainer) -> bool:
+    """Whether ``trainer.max_time`` ended the fit (its Timer ran out) before ``max_epochs``
+    or ``max_steps`` did: the run then trained as far as this machine's speed allowed."""
+    timers = [cb for cb in trainer.callbacks if isinstance(cb, Timer)]
+    return any((left := t.time_remaining("train")) is not None and left <= 0 for t in timers)
+
+
 def _resolve_ckpt(ckpt_path: str | None, output_dir: str) -> str | None:
     if ckpt_path == "last":
         path = Path(output_dir) / "checkpoints" / "last.ckpt"
@@ -188,6 +195,7 @@ def run_train(cfg: DictConfig) -> dict[str, float]:
         results = dict(model.test_results)
         results["train_seconds"] = fit_seconds
         results["tested_epoch"] = checkpoint_epoch(ckpt, trainer)
+        results["time_limit_reached"] = float(stopped_by_max_time(trainer))
         write_metrics(results, output_dir)
         print_table(results, f"test: {choice('model')} on {choice('dataset')}")
     metric = cfg.get("optimized_metric")
