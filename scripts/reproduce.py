@@ -1,6 +1,6 @@
 """Run the reproduction study and write docs/results.md (see multibody.reproduce.cli).
 
-    python scripts/reproduce.py --size small      # = make reproduce-small (<= 90 min, 2 cores)
+    python scripts/reproduce.py --size small      # = make reproduce-small (~90 min, 2 cores)
     python scripts/reproduce.py --size full       # = make reproduce
 """
 

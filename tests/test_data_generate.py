@@ -105,10 +105,13 @@ def test_unknown_datamodule_options_are_refused(tmp_path: Path) -> None:
     dm = KITTISFDataModule(str(tmp_path), num_points=64, split_files={"train": "a.txt"},
                            generate={"kind": "traffic", "scenes": 1, "seed": 0})
     assert dm.batch_size == 4 and dm.dataset_options["num_points"] == 64
-    assert not dm.is_present()
     (tmp_path / "splits").mkdir()
+    for name in ("train.txt", "val.txt"):
+        (tmp_path / "splits" / name).write_text("000000")
+    assert not dm.is_present()
     (tmp_path / "splits" / "a.txt").write_text("000000")
-    # generated data is there once the configured split files are, not the default ones
+    # generated data is there once the configured split files are (a.txt, and val.txt for
+    # the splits it leaves alone), not the default train.txt
     assert dm.is_present()
 
 

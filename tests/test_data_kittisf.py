@@ -147,10 +147,9 @@ def _break(root: Path, what: str) -> None:
 )
 def test_bad_input_names_file_and_problem(kitti: Path, what: str, names: list[str]) -> None:
     _break(kitti, what)
-    files = {"train": "mine.txt", "val": "val.txt", "test": "val.txt"} if what == "split" else {}
+    files = {"train": "mine.txt"} if what == "split" else None
     assert_error_names(names, lambda: first_item(
-        KITTISFDataset(kitti, "train", num_points=N, **({"split_files": files} if files else {})),
-        what == "preds",
+        KITTISFDataset(kitti, "train", num_points=N, split_files=files), what == "preds"
     ))
 
 
@@ -172,11 +171,17 @@ def test_missing_split_files_mean_ogcs_lists(kitti: Path, tmp_path: Path) -> Non
     assert KITTISFDataset(kitti, "train", num_points=N).scenes == list(OGC_SPLITS["train.txt"])
     test = KITTISFDataset(kitti, "test", num_points=N)
     assert test.scenes == list(OGC_SPLITS["val.txt"]) and len(test.pairs) == 200
-    own = KITTISFDataset(kitti, "train", num_points=N, split_files={
-        "train": str(tmp_path / "lists" / "train.txt"), "val": "val.txt", "test": "val.txt"})
-    assert own.scenes == TRAIN
-    # real data (no generate) is present without split files; generated data needs them
+    # one list replaced alone, the others stay OGC's
+    own = {"train": str(tmp_path / "lists" / "train.txt")}
+    assert KITTISFDataset(kitti, "train", num_points=N, split_files=own).scenes == TRAIN
+    assert KITTISFDataset(kitti, "test", num_points=N, split_files=own).scenes == list(
+        OGC_SPLITS["val.txt"])
+    # real data (no generate) is present without split files, not without its data folder;
+    # generated data needs them
     assert KITTISFDataModule(str(kitti), num_points=N).is_present()
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(DataFormatError, match="does not hold this dataset"):
+        KITTISFDataModule(str(tmp_path / "empty"), num_points=N).setup("fit")
     generated = {"kind": "traffic", "scenes": 2, "seed": 0}
     assert not KITTISFDataModule(str(kitti), num_points=N, generate=generated).is_present()
 

@@ -162,6 +162,10 @@ def test_bad_folders_and_meta(fixture_root, tmp_path):
     root, _ = fixture_root
     with pytest.raises(DataFormatError, match="does not exist"):
         SapienDataset(tmp_path / "nowhere")
+    for pairs, message in (([[0, 1, 2]], r"two frame indices \(k, l\), got \[\[0, 1, 2\]\]"),
+                           ([[1, 1]], "distinct frames")):
+        with pytest.raises(ValueError, match=message):
+            SapienDataset(root, split="train", view_pairs=pairs)
     meta = root / "mbs-sapien" / "meta.json"
     meta.write_text(json.dumps({"train": [3], "test": [12]}))
     with pytest.raises(DataFormatError, match="no split 'val'") as err:

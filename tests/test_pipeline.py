@@ -246,6 +246,26 @@ def test_metrics_say_when_the_time_cap_ended_training(tmp_path):
         assert (metrics["time_limit_reached"], metrics["tested_epoch"]) == (reached, epoch)
 
 
+def test_a_timer_out_after_the_last_step_is_not_a_cap_stop(monkeypatch):
+    """The Timer may run out in the last validation, or count a checkpoint's time again after
+    ``test(ckpt_path=...)``: the steps decide whether the cap cut the training."""
+    from types import SimpleNamespace
+
+    from lightning.pytorch.callbacks import Timer
+
+    from multibody.training.pipeline import stopped_by_max_time
+
+    timer = Timer(duration="00:00:01:00")
+    monkeypatch.setattr(timer, "time_remaining", lambda stage: -1.0)
+    for steps, stopped in ((6, False), (4, True)):
+        trainer = SimpleNamespace(callbacks=[timer], global_step=steps,
+                                  estimated_stepping_batches=6)
+        assert stopped_by_max_time(trainer) is stopped
+    monkeypatch.setattr(timer, "time_remaining", lambda stage: 5.0)
+    assert not stopped_by_max_time(SimpleNamespace(callbacks=[timer], global_step=4,
+                                                   estimated_stepping_batches=6))
+
+
 def test_an_unknown_test_ckpt_is_refused_before_training(tmp_path):
     cfg = compose_config(["test_ckpt=first", *FAST], tmp_path)
     with pytest.raises(ValueError, match="test_ckpt must be one of"):

@@ -337,8 +337,8 @@ def test_document_names_runs_their_time_cap_stopped_and_the_plan_can_drop_the_ca
     from multibody.reproduce.document import time_cap_note
     from multibody.reproduce.study import Job
 
-    def trained(row: str, **metrics: float) -> Job:
-        job = Job("train", "rooms", row, 10, (), tmp_path / row)
+    def trained(row: str, cap: str = "trainer.max_time=00:00:06:00", **metrics: float) -> Job:
+        job = Job("train", "rooms", row, 10, (cap,), tmp_path / row)
         log = job.run_dir / "csv" / "version_0"
         log.mkdir(parents=True)
         (log / "metrics.csv").write_text("epoch,train/loss_epoch\n0,1.0\n1,0.9\n")
@@ -351,10 +351,12 @@ def test_document_names_runs_their_time_cap_stopped_and_the_plan_can_drop_the_ca
     capped = trained("ours_unsup", time_limit_reached=1.0)
     full, old = trained("ours_sup", time_limit_reached=0.0), trained("ogc_style")
     note = " ".join(time_cap_note([capped, full, old, capped]))
-    assert "1 of 2 training runs: `rooms/ours_unsup` seed 10 (2 of 4 epochs)" in note
+    assert "1 of 2 training runs: `rooms/ours_unsup` seed 10 (in epoch 2 of 4)" in note
     assert "ours_sup" not in note and "ogc_style" not in note and "--no-time-caps" in note
     assert "no run reached its cap" in time_cap_note([full, old])[0]
     assert time_cap_note([old]) == []
+    uncapped = trained("abl_global", cap="seed=10", time_limit_reached=0.0)
+    assert "none (`--no-time-caps`)" in time_cap_note([uncapped])[0]
 
     cfg = load_study_config("small")
     capped_plan = unique_jobs(Planner(cfg, tmp_path / "a").plan(GROUPS))

@@ -197,6 +197,8 @@ def test_pair_slot_matching_gives_an_instance_one_slot_in_both_frames():
     assert target1.tolist() == [[1, 1, 0, 0]] and target2.tolist() == [[1, 1, 0, 0, 2, 2]]
     with pytest.raises(ValueError, match="both masks2 and labels2"):
         match_slots_to_labels(masks1, labels1, masks2)
+    with pytest.raises(ValueError, match="both masks2 and labels2"):
+        match_slots_to_labels(masks1, labels1, labels2=labels2)
 
 
 def test_supervised_masks_are_scored_against_one_slot_order_for_both_frames():

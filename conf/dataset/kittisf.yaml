@@ -1,12 +1,14 @@
 # KITTI-SF as processed and downsampled by OGC (data/README.md):
 # <root>/data/%06d/{pc1,pc2,segm1,segm2,flow1,flow2}.npy; optional <root>/splits/{train,val}.txt
 # (without them OGC's lists: train 000000-000099, val 000100-000199); testing uses val.txt as
-# OGC does. split_files: {train: ..., val: ..., test: ...} names other lists (absolute or
-# under <root>/splits).
+# OGC does.
 datamodule:
   _target_: multibody.data.kittisf.KITTISFDataModule
   root: ${paths.data_dir}/kittisf
   flow_method: flowstep3d
+  # other split lists, e.g. {train: /abs/mine.txt}: a path absolute or under <root>/splits,
+  # per split (train / val / test); null: train.txt, val.txt, and val.txt for testing
+  split_files: null
   num_points: ${dataset.scale.num_points}
   # training pairs (null: OGC's (0,1), which validation keeps). Both directions:
   # OGC's loader returns both flows of a pair and its loss trains frame 2 on the reverse

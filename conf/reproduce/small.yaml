@@ -1,5 +1,7 @@
-# `make reproduce-small`: every table and study at CPU size, at most 90 minutes on 2 cores
-# (the estimate printed at the start sums the per-run seconds below). The articulated rows use
+# `make reproduce-small`: every table and study at CPU size, about 90 minutes on 2 cores by the
+# estimate printed at the start (the per-run seconds below; the 2026-12-17 run took 61 with
+# the rooms at half their pairs), at most about 2 hours on a slower machine, where the caps
+# stop runs. The articulated rows use
 # the README demo's data (120 objects, its 70/10/20 split by category) and 4 of its 16 epochs
 # (252 steps, at most 4 minutes): enough for the unsupervised objective to start training (its
 # smoothness term switches on at step 125), which the 20-object, 60-step budget of the first
@@ -9,9 +11,11 @@
 # scans at most 2). 3 seeds for the Table 2 learned rows, 1 for the others. The numbers show
 # the method's behaviour at this budget, not the paper's.
 #
-# The wall-clock caps are guards, about 1.3-1.7x what the runs take on the reference machine:
-# a run they stop trained as far as its machine's speed allowed, so the document's header
-# names every such run; `--no-time-caps` drops them (full epochs on any machine).
+# The wall-clock caps are guards above what the runs take on the reference machine (the
+# articulated ours_unsup 1.3x, the rooms about 2x, the street scans about 2.5x): a run they
+# stop trained as far as its machine's speed allowed, so the document's header names every
+# such run; `--no-time-caps` drops them (full epochs on any machine; it changes every training
+# command, so a capped study's runs are retrained, not reused).
 size: small
 seeds: 3
 other_seeds: 1
@@ -79,6 +83,7 @@ renders:
   dpi: 80
 
 estimate:
+  # traffic: 26-28 s per run on 2026-12-17 at half its pairs
   train: {articulated: 175, rooms: 200, rooms_single_view: 200, traffic: 60}
   eval: {articulated: 8, rooms: 15, rooms_single_view: 15, traffic: 15}
   motion_probe: 100

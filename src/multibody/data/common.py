@@ -118,10 +118,19 @@ def decentre(pc1: np.ndarray, pc2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return pc1 - center, pc2 - center
 
 
+def int_pairs(pairs: Sequence[Sequence[int]] | None) -> list[tuple[int, int]] | None:
+    """Config frame pairs as int tuples (None stays None); anything but two frames is an error."""
+    if pairs is None:
+        return None
+    bad = [list(p) for p in pairs if len(p) != 2]
+    if bad:
+        raise ValueError(f"a frame pair is two frame indices (k, l), got {bad}")
+    return [(int(k), int(l)) for k, l in pairs]
+
+
 def pair_keys(scenes: Sequence[str], pairs: Sequence[Sequence[int]]) -> list[PairKey]:
     """Every frame pair ``(k, l)`` of ``pairs`` for every scene, scene-major."""
-    pair_list = [(int(k), int(l)) for k, l in pairs]
-    return [PairKey(scene, k, l) for scene in scenes for k, l in pair_list]
+    return [PairKey(scene, k, l) for scene in scenes for k, l in int_pairs(pairs)]
 
 
 def load_npz(path: Path, keys: tuple[str, ...], what: str = "scene file") -> dict[str, Any]:
@@ -422,8 +431,8 @@ class PairDataModule(L.LightningDataModule):
                             ("train_view_pairs", train_view_pairs)):  # fmt: skip
             if pairs is not None and self.pairs_option is None:
                 raise ValueError(f"{type(self).__name__} takes no {name}")
-        self.test_motion_pairs = _int_pairs(test_motion_pairs)
-        self.train_view_pairs = _int_pairs(train_view_pairs)
+        self.test_motion_pairs = int_pairs(test_motion_pairs)
+        self.train_view_pairs = int_pairs(train_view_pairs)
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         if min_parts < 1:
@@ -591,22 +600,12 @@ class SplitPairsDataModule(PairDataModule):
         **options: Any,
     ) -> None:
         super().__init__(root, **options)
-        self.train_pairs = _int_pairs(train_pairs)
-        self.test_pairs = _int_pairs(test_pairs)
+        self.train_pairs = int_pairs(train_pairs)
+        self.test_pairs = int_pairs(test_pairs)
 
     def dataset_kwargs(self, split: str) -> dict[str, Any]:
         pairs = self.test_pairs if split == "test" else self.train_pairs
         return {**self.dataset_options, "pairs": pairs}
-
-
-def _int_pairs(pairs: Sequence[Sequence[int]] | None) -> list[tuple[int, int]] | None:
-    """Config frame pairs as int tuples (None stays None); anything but two frames is an error."""
-    if pairs is None:
-        return None
-    bad = [list(p) for p in pairs if len(p) != 2]
-    if bad:
-        raise ValueError(f"a frame pair is two frame indices (k, l), got {bad}")
-    return [(int(k), int(l)) for k, l in pairs]
 
 
 def plain_dict(mapping: Mapping[str, Any]) -> dict[str, Any]:

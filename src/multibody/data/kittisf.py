@@ -65,6 +65,11 @@ LAYOUT_HINT = (
 )
 
 
+def with_default_splits(split_files: Mapping[str, str] | None) -> dict[str, str]:
+    """:data:`SPLIT_FILES` with the given entries replacing theirs (one list can change alone)."""
+    return {**SPLIT_FILES, **(split_files or {})}
+
+
 def split_file_path(root: Path, name: str | Path) -> Path:
     """Where split file ``name`` is read from: as given when absolute, else ``<root>/splits``."""
     path = Path(name)
@@ -100,9 +105,10 @@ class KITTISFDataset(PairDataset):
         num_points: int = 8192,
         pairs: Sequence[Sequence[int]] | None = None,
         decentralize: bool = True,
-        split_files: Mapping[str, str] = SPLIT_FILES,
+        split_files: Mapping[str, str] | None = None,
     ) -> None:
         super().__init__(augmentation, seed)
+        split_files = with_default_splits(split_files)
         if split not in split_files:
             raise ValueError(f"split must be one of {sorted(split_files)}, got {split!r}")
         self.root = require_dir(Path(root), LAYOUT_HINT)
@@ -168,7 +174,7 @@ class KITTISFDataModule(SplitPairsDataModule):
     def is_present(self) -> bool:
         """Real data (no ``generate``): its ``data`` folder, as OGC's lists stand in for missing
         split files. Generated data: its split files too, which the generator writes last."""
-        split_files = self.dataset_options.get("split_files", SPLIT_FILES)
+        split_files = with_default_splits(self.dataset_options.get("split_files"))
         if self.generate is None:
             return (self.root / "data").is_dir()
         return all(split_file_path(self.root, name).is_file() for name in split_files.values())

@@ -36,6 +36,7 @@ from multibody.data.common import (
     PairDataset,
     check_labels,
     check_points,
+    int_pairs,
     load_npz,
     pair_keys,
     require_dir,
@@ -146,7 +147,7 @@ class SapienDataset(SceneFlowPreds, PairDataset):
             if view_pairs is not None
             else (TRAIN_PAIRS if split == "train" else EVAL_PAIRS)
         )
-        self.view_pairs = [(int(k), int(l)) for k, l in pairs]
+        self.view_pairs = int_pairs(pairs)
         if any(k < 0 or l < 0 or k == l for k, l in self.view_pairs):
             raise ValueError(f"view_pairs must be pairs of distinct frames >= 0: {pairs}")
         self.num_frames = 1 + max(max(p) for p in self.view_pairs)

@@ -46,7 +46,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="scripts/reproduce.py", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--size", default="small",
-                        help="conf/reproduce/<size>.yaml: small (<= 90 min on 2 cores), full; "
+                        help="conf/reproduce/<size>.yaml: small (~90 min on 2 cores), full; "
                              "smoke is the test suite's")
     parser.add_argument("--seeds", type=int, default=None,
                         help="runs per Table 2 learned row (default: the size's, 3)")

@@ -176,17 +176,21 @@ def tested_epoch(job: Job) -> int | None:
 
 def time_cap_note(jobs: Sequence[Job]) -> list[str]:
     """A header line naming the finished training runs whose wall-clock cap
-    (``trainer.max_time``) ended them before ``max_epochs`` (``time_limit_reached`` in their
-    metrics.json), or saying that none of those that record it reached it."""
+    (``trainer.max_time``) ended them before their steps did (``time_limit_reached`` in their
+    metrics.json), or saying that none of those that record it reached one."""
     reached = {}
     for job in jobs:
         if job.kind == "train" and job.is_done():
             flag = read_metrics(job.run_dir / "metrics.json").get("time_limit_reached")
             if flag is not None:
                 reached[job] = bool(flag)
-    capped = [job for job, flag in reached.items() if flag]
     if not reached:
         return []
+    if not any(o.lstrip("+").startswith("trainer.max_time=") for job in reached
+               for o in job.overrides):
+        return ["- Wall-clock caps: none (`--no-time-caps`), every run trained its full "
+                "`trainer.max_epochs`"]
+    capped = [job for job, flag in reached.items() if flag]
     if not capped:
         return ["- Wall-clock caps (`trainer.max_time`): no run reached its cap, every run "
                 "trained its full `trainer.max_epochs`"]
@@ -195,7 +199,7 @@ def time_cap_note(jobs: Sequence[Job]) -> list[str]:
         cfg, epochs = run_config(job), epochs_trained(job)
         of = "" if cfg is None else f" of {cfg.trainer.max_epochs}"
         names.append(f"`{job.dataset}/{job.row}` seed {job.seed} "
-                     f"({'-' if epochs is None else epochs}{of} epochs)")
+                     f"(in epoch {'-' if epochs is None else epochs}{of})")
     return [f"- **Stopped by their wall-clock cap** (`trainer.max_time`) before "
             f"`trainer.max_epochs`, {len(capped)} of {len(reached)} training runs: "
             f"{', '.join(names)}. They trained as far as this machine's speed allowed, so a "

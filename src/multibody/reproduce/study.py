@@ -167,7 +167,8 @@ class Planner:
                                *raw(ov.train_datasets.get(dataset, [])), *raw(budget),
                                f"seed={seed}"])
         if not self.time_caps:
-            overrides = [o for o in overrides if o.split("=", 1)[0] != "trainer.max_time"]
+            overrides = [o for o in overrides
+                         if o.lstrip("+").split("=", 1)[0] != "trainer.max_time"]
         return Job("train", dataset, row, seed, tuple(overrides), self.run_dir(dataset, row, seed))
 
     def baseline(self, dataset: str, model: str) -> Job:

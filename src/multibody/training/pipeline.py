@@ -139,10 +139,14 @@ def checkpoint_epoch(path: str | None, trainer: L.Trainer) -> int:
 
 
 def stopped_by_max_time(trainer: L.Trainer) -> bool:
-    """Whether ``trainer.max_time`` ended the fit (its Timer ran out) before ``max_epochs``
-    or ``max_steps`` did: the run then trained as far as this machine's speed allowed."""
+    """Whether ``trainer.max_time`` ended the fit (its Timer ran out) before its steps
+    (``max_epochs`` or ``max_steps``) did: the run then trained as far as this machine's
+    speed allowed. Call it right after ``fit``: ``test(ckpt_path=...)`` reloads the Timer's
+    elapsed time from the checkpoint, on top of this session's."""
     timers = [cb for cb in trainer.callbacks if isinstance(cb, Timer)]
-    return any((left := t.time_remaining("train")) is not None and left <= 0 for t in timers)
+    timed_out = any((left := t.time_remaining("train")) is not None and left <= 0
+                    for t in timers)  # fmt: skip
+    return timed_out and trainer.global_step < trainer.estimated_stepping_batches
 
 
 def _resolve_ckpt(ckpt_path: str | None, output_dir: str) -> str | None:
@@ -183,10 +187,12 @@ def run_train(cfg: DictConfig) -> dict[str, float]:
     datamodule, model, trainer = build(cfg)
     output_dir = cfg.paths.output_dir
     start = time.perf_counter()
+    capped: dict[str, float] = {}
     if cfg.get("train", True):
         trainer.fit(
             model, datamodule=datamodule, ckpt_path=_resolve_ckpt(cfg.ckpt_path, output_dir)
         )
+        capped["time_limit_reached"] = float(stopped_by_max_time(trainer))
     fit_seconds = time.perf_counter() - start
     results: dict[str, float] = {}
     if cfg.get("test", True):
@@ -195,7 +201,7 @@ def run_train(cfg: DictConfig) -> dict[str, float]:
         results = dict(model.test_results)
         results["train_seconds"] = fit_seconds
         results["tested_epoch"] = checkpoint_epoch(ckpt, trainer)
-        results["time_limit_reached"] = float(stopped_by_max_time(trainer))
+        results.update(capped)
         write_metrics(results, output_dir)
         print_table(results, f"test: {choice('model')} on {choice('dataset')}")
     metric = cfg.get("optimized_metric")
