@@ -28,6 +28,7 @@ bench:
 	$(BIN)/python benchmarks/generate_speed.py
 	$(BIN)/python benchmarks/generate_speed_scenes.py
 	$(BIN)/python benchmarks/postprocess.py
+	$(BIN)/python benchmarks/baselines.py
 
 baselines: install
 	bash scripts/baselines.sh

@@ -1,8 +1,7 @@
-"""Classical baselines: separation of synthetic multi-body scenes, speed, building blocks."""
+"""Classical baselines: separation of synthetic multi-body scenes, building blocks (their speed:
+``benchmarks/baselines.py``)."""
 
 from __future__ import annotations
-
-import time
 
 import numpy as np
 import pytest
@@ -49,13 +48,9 @@ def touching_scene(n: int = 512) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 @pytest.mark.parametrize("cls", BASELINES)
-def test_separates_well_separated_bodies_quickly(cls):
+def test_separates_well_separated_bodies(cls):
     points, flow, labels = three_body_scene(512)
-    baseline = cls(unit=0.01)
-    baseline.segment(points, flow)  # warm-up (imports, BLAS threads)
-    start = time.perf_counter()
-    pred = baseline.segment(points, flow)
-    assert time.perf_counter() - start < 0.5
+    pred = cls(unit=0.01).segment(points, flow)
     assert pred.shape == (512,) and pred.min() == 0
     assert rand_score(labels, pred) > 0.99
 
