@@ -1,6 +1,7 @@
 # `make reproduce-small`: every table and study at CPU size, about 90 minutes on 2 cores by the
 # estimate printed at the start (the per-run seconds below; the 2026-12-17 run took 61 with
-# the rooms at half their pairs), at most about 2 hours on a slower machine, where the caps
+# the rooms at half their pairs, the 2026-12-18 one without caps 100 on a machine 1.3x slower
+# per training step, sharing it with a test run), at most about 2 hours on a slower machine, where the caps
 # stop runs. The articulated rows use
 # the README demo's data (120 objects, its 70/10/20 split by category) and 4 of its 16 epochs
 # (252 steps, at most 4 minutes): enough for the unsupervised objective to start training (its
