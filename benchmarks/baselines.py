@@ -23,6 +23,8 @@ import numpy as np
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
+from multibody.baselines.common import ClusteringBaseline
+
 CONF = Path(__file__).resolve().parents[1] / "conf"
 BASELINES = ("dbscan", "ward", "ssc", "trajaffn")
 BOX_CENTRES = np.array([[-0.5, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.6, 0.2]])
@@ -37,7 +39,7 @@ def boxes_scene(points: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     return xyz, BOX_MOTIONS[box] + rng.normal(0.0, 0.002, (points, 3))
 
 
-def make_baseline(name: str):
+def make_baseline(name: str) -> ClusteringBaseline:
     """The baseline of ``conf/model/<name>.yaml`` as evaluation on ``articulated`` builds it."""
     with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
         cfg = compose("eval", overrides=[f"model={name}", "dataset=articulated", "seed=0"])
