@@ -174,7 +174,7 @@ class KITTISFDataModule(SplitPairsDataModule):
     def is_present(self) -> bool:
         """Real data (no ``generate``): its ``data`` folder, as OGC's lists stand in for missing
         split files. Generated data: its split files too, which the generator writes last."""
-        split_files = with_default_splits(self.dataset_options.get("split_files"))
         if self.generate is None:
             return (self.root / "data").is_dir()
+        split_files = with_default_splits(self.dataset_options.get("split_files"))
         return all(split_file_path(self.root, name).is_file() for name in split_files.values())

@@ -24,7 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 from multibody.report import TABLE_KEYS, Row, Run, aggregate, format_cell, read_metrics
 from multibody.reproduce import plots
 from multibody.reproduce.runner import compose_run
-from multibody.reproduce.study import Job, read_job_record, sensitivity_row
+from multibody.reproduce.study import Job, is_time_cap, read_job_record, sensitivity_row
 
 Lookup = Callable[[str, str], Row | None]
 
@@ -186,8 +186,7 @@ def time_cap_note(jobs: Sequence[Job]) -> list[str]:
                 reached[job] = bool(flag)
     if not reached:
         return []
-    if not any(o.lstrip("+").startswith("trainer.max_time=") for job in reached
-               for o in job.overrides):
+    if not any(is_time_cap(o) for job in reached for o in job.overrides):
         return ["- Wall-clock caps: none (`--no-time-caps`), every run trained its full "
                 "`trainer.max_epochs`"]
     capped = [job for job, flag in reached.items() if flag]

@@ -133,6 +133,12 @@ def seeds_of(cfg: DictConfig, count: int) -> list[int]:
     return [int(cfg.seed) + k for k in range(count)]
 
 
+def is_time_cap(override: str) -> bool:
+    """Whether a Hydra override (``+``/``++`` prefixes included) sets the wall-clock cap
+    ``trainer.max_time``."""
+    return override.lstrip("+").split("=", 1)[0] == "trainer.max_time"
+
+
 class Planner:
     """Builds the jobs of each group from a study config, with run directories under ``out``.
 
@@ -167,8 +173,7 @@ class Planner:
                                *raw(ov.train_datasets.get(dataset, [])), *raw(budget),
                                f"seed={seed}"])
         if not self.time_caps:
-            overrides = [o for o in overrides
-                         if o.lstrip("+").split("=", 1)[0] != "trainer.max_time"]
+            overrides = [o for o in overrides if not is_time_cap(o)]
         return Job("train", dataset, row, seed, tuple(overrides), self.run_dir(dataset, row, seed))
 
     def baseline(self, dataset: str, model: str) -> Job:
