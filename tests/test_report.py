@@ -12,7 +12,7 @@ import pytest
 from multibody.report import aggregate, main, read_run
 
 
-def make_run(root, name, metrics, model=None, dataset=None, seed=None):
+def make_run(root, name, metrics, model=None, dataset=None, seed=None, overrides=()):
     run = root / name
     (run / ".hydra").mkdir(parents=True)
     (run / "metrics.json").write_text(json.dumps(metrics))
@@ -21,6 +21,8 @@ def make_run(root, name, metrics, model=None, dataset=None, seed=None):
             f"hydra:\n  runtime:\n    choices:\n      model: {model}\n      dataset: {dataset}\n")
     if seed is not None:
         (run / ".hydra" / "config.yaml").write_text(f"seed: {seed}\n")
+    if overrides:
+        (run / ".hydra" / "overrides.yaml").write_text("".join(f"- {o}\n" for o in overrides))
     return run
 
 
@@ -73,3 +75,32 @@ def test_module_entry_point(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "multibody.report", str(run)],
                           capture_output=True, text=True, check=True)
     assert "| ward | 1 | 63.8 |" in proc.stdout
+
+
+def test_sweep_directory_rows_per_cell(tmp_path):
+    """A sweep directory stands for its jobs; each alpha cell is a row, its seeds averaged, and
+    overrides shared by all runs (logger) or averaged over (seed, ckpt_path) split nothing."""
+    sweep = tmp_path / "multiruns" / "2026-12-18_14-00-00"
+    sweep.mkdir(parents=True)
+    (sweep / "multirun.yaml").write_text("hydra: {}\n")
+    for job, (alpha, seed, ap) in enumerate([(0.5, 1, 0.40), (0.5, 2, 0.44), (0.9, 1, 0.60),
+                                             (0.9, 2, 0.62)]):
+        make_run(sweep, str(job), {**BASE, "AP": ap}, "ours_unsup", "articulated", seed,
+                 [f"model.alpha={alpha}", f"seed={seed}", "logger=csv",
+                  f"ckpt_path=/runs/{job}/last.ckpt"])
+    dbscan = make_run(tmp_path, "dbscan", BASE, "dbscan", "articulated", 0, ["model=dbscan"])
+    text = main([str(sweep), str(dbscan)])
+    assert "| ours_unsup model.alpha=0.5 | 2 | 42.0 ± 2.8 |" in text
+    assert "| ours_unsup model.alpha=0.9 | 2 | 61.0 ± 1.4 |" in text
+    assert "| dbscan | 1 | 63.8 |" in text and "logger" not in text and "seed=" not in text
+
+
+def test_sweep_directory_errors(tmp_path):
+    (tmp_path / "multirun.yaml").write_text("hydra: {}\n")
+    with pytest.raises(FileNotFoundError, match="sweep directory without job directories"):
+        main([str(tmp_path)])
+    with pytest.raises(ValueError, match="multirun.yaml: a file, not a run directory"):
+        main([str(tmp_path / "multirun.yaml")])
+    make_run(tmp_path, "0", BASE).joinpath("metrics.json").unlink()
+    with pytest.raises(FileNotFoundError, match="0/metrics.json"):
+        main([str(tmp_path)])

@@ -1,7 +1,7 @@
 # `make reproduce`: the authors' training length (40 epochs, the train.yaml defaults) on
 # larger generated data, 3 seeds for every learned row, the full alpha x tau grid. Sized for a
-# GPU (add `trainer=gpu` to overrides.train) or days of CPU time; interrupted runs are redone,
-# finished ones kept.
+# GPU (add `trainer=gpu` to overrides.train): `--dry-run` estimates 33 days on 2 CPU cores.
+# Interrupted runs are redone, finished ones kept.
 size: full
 seeds: 3
 other_seeds: 3

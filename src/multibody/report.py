@@ -4,11 +4,14 @@
 
 Each RUN_DIR holds ``metrics.json`` (flat keys AP, PQ, F1, Pre, Rec, mIoU, RI, EPE3D, ...:
 fractions in [0, 1] except EPE3D and timings) and, when written by Hydra,
-``.hydra/hydra.yaml`` (the chosen ``model`` / ``dataset`` config names) and
-``.hydra/config.yaml`` (the seed). Without them the dataset is "unknown" and the model is the
-run directory's name. Runs sharing (dataset, model) -- several seeds -- are aggregated as
-mean ± sample standard deviation. One markdown table per dataset, as the paper's Tables 2-4:
-percentages with one decimal, EPE3D in scene units.
+``.hydra/hydra.yaml`` (the chosen ``model`` / ``dataset`` config names),
+``.hydra/config.yaml`` (the seed) and ``.hydra/overrides.yaml`` (the command line). Without
+them the dataset is "unknown" and the model is the run directory's name. A Hydra sweep
+directory (the one holding ``multirun.yaml``) stands for all its jobs. Runs are grouped by
+dataset, model and every override whose value differs between the runs collected (but the
+seed and ``ckpt_path``), so the cells of an alpha x tau sweep are rows of their own and the
+seeds of a cell are aggregated as mean ± sample standard deviation. One markdown table per
+dataset, as the paper's Tables 2-4: percentages with one decimal, EPE3D in scene units.
 """
 
 from __future__ import annotations
@@ -38,6 +41,13 @@ class Run:
     model: str
     seed: int | None
     metrics: dict[str, float]
+    #: the run's command-line overrides as (key, value), in the order given
+    overrides: tuple[tuple[str, str], ...] = ()
+
+
+#: overrides that never split a row: the dataset and model name it, and the seeds (or, for
+#: eval.py runs, the checkpoints) it averages over
+ROW_KEYS = ("dataset", "model", "seed", "ckpt_path")
 
 
 @dataclass(frozen=True)
@@ -85,14 +95,51 @@ def read_run(run_dir: str | Path) -> Run:
     if config_file.is_file():
         value = OmegaConf.select(OmegaConf.load(config_file), "seed")
         seed = int(value) if value is not None else None
-    return Run(run_dir, dataset, model, seed, metrics)
+    overrides_file = run_dir / ".hydra" / "overrides.yaml"
+    overrides = ()
+    if overrides_file.is_file():
+        overrides = tuple(tuple(str(item).split("=", 1)) for item in
+                          OmegaConf.load(overrides_file) if "=" in str(item))
+    return Run(run_dir, dataset, model, seed, metrics, overrides)
+
+
+def run_directories(paths: Sequence[str | Path]) -> list[Path]:
+    """The run directories that ``paths`` name: each path is one, or a Hydra sweep directory
+    (holding ``multirun.yaml``) that stands for its job directories in job-number order."""
+    found = []
+    for path in map(Path, paths):
+        if path.is_file():
+            raise ValueError(f"{path}: a file, not a run directory (a run directory holds "
+                             "metrics.json, a sweep directory multirun.yaml)")
+        if (path / "multirun.yaml").is_file() and not (path / "metrics.json").exists():
+            jobs = [d for d in path.iterdir() if (d / ".hydra").is_dir()]
+            if not jobs:
+                raise FileNotFoundError(f"{path}: sweep directory without job directories")
+            found += sorted(jobs, key=lambda d: (not d.name.isdigit(),
+                                                 int(d.name) if d.name.isdigit() else 0, d.name))
+        else:
+            found.append(path)
+    return found
+
+
+def row_labels(runs: Sequence[Run]) -> list[str]:
+    """Each run's model name followed by its values of the overrides that differ between the
+    runs of its (dataset, model) (an override some of them lack differs)."""
+    split_keys: dict[tuple[str, str], set[str]] = {}
+    for model in {(r.dataset, r.model) for r in runs}:
+        members = [dict(r.overrides) for r in runs if (r.dataset, r.model) == model]
+        keys = {k for given in members for k in given} - set(ROW_KEYS)
+        split_keys[model] = {k for k in keys if len({given.get(k) for given in members}) > 1}
+    return [" ".join([r.model] + [f"{k}={v}" for k, v in r.overrides
+                                  if k in split_keys[r.dataset, r.model]]) for r in runs]
 
 
 def aggregate(runs: Sequence[Run]) -> list[Row]:
-    """One row per (dataset, model) in first-seen order; keys missing from a run are skipped."""
+    """One row per (dataset, model, differing overrides) in first-seen order; keys missing
+    from a run are skipped."""
     groups: dict[tuple[str, str], list[Run]] = {}
-    for run in runs:
-        groups.setdefault((run.dataset, run.model), []).append(run)
+    for run, label in zip(runs, row_labels(runs), strict=True):
+        groups.setdefault((run.dataset, label), []).append(run)
     rows = []
     for (dataset, model), members in groups.items():
         keys = sorted({k for r in members for k in r.metrics})
@@ -146,11 +193,12 @@ def write_csv(rows: Sequence[Row], path: str | Path) -> None:
 def main(argv: Sequence[str] | None = None) -> str:
     parser = argparse.ArgumentParser(prog="python -m multibody.report", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("run_dirs", nargs="+", help="run directories holding metrics.json")
+    parser.add_argument("run_dirs", nargs="+",
+                        help="run directories holding metrics.json, or sweep directories")
     parser.add_argument("--out", help="write the markdown tables to this file")
     parser.add_argument("--csv", help="write the aggregated rows to this CSV file")
     args = parser.parse_args(argv)
-    rows = aggregate([read_run(d) for d in args.run_dirs])
+    rows = aggregate([read_run(d) for d in run_directories(args.run_dirs)])
     text = to_markdown(rows)
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -1,5 +1,5 @@
 # Local parallel sweeps: `python train.py -m hydra/launcher=joblib_local model.alpha=0.5,0.9`.
-# Two jobs at a time on a 2-core machine; each job then uses one thread.
+# Two jobs at a time on a 2-core machine: add extras.num_threads=1 so that each uses one thread.
 defaults:
   - joblib
 
