@@ -187,6 +187,12 @@ def test_multirun_sweep_over_alpha_and_tau_with_the_joblib_launcher(tmp_path):
         for r in runs
     }
     assert len(overrides) == 4  # each (alpha, tau) once
+    from multibody.report import main as report
+
+    (sweep,) = {r.parent.parent for r in runs}
+    table = report([str(sweep)])
+    for cell in ("0.5 model.tau=1", "0.5 model.tau=2", "0.9 model.tau=1", "0.9 model.tau=2"):
+        assert f"| ours_unsup model.alpha={cell} | 1 |" in table
 
 
 def test_same_seed_gives_identical_metrics_on_cpu(tmp_path):
