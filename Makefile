@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 export PYTHONHASHSEED := 0
 
-.PHONY: install data train test bench lint baselines reproduce-small reproduce clean
+.PHONY: install data train test bench lint baselines reproduce-small reproduce scale-study clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -40,6 +40,10 @@ reproduce-small: install
 
 reproduce: install
 	$(BIN)/python scripts/reproduce.py --size full
+
+# the unsupervised training at 300 scenes: full model vs no consensus vs DBSCAN -> docs/results_300.md
+scale-study: install
+	$(BIN)/python scripts/scale_study.py
 
 lint:
 	$(BIN)/ruff check src tests benchmarks train.py eval.py

@@ -419,7 +419,9 @@ class Writer:
             f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC. Do not edit by hand: rerun "
             "the command (finished runs are kept, so it only redoes what is missing). The "
             "measurements behind the defaults (tuning runs, probes, the README's demo) are "
-            "kept by hand in [findings.md](findings.md).", "",
+            "kept by hand in [findings.md](findings.md); the 300-scene comparison of the full "
+            "model, the no-consensus ablation and DBSCAN is generated into "
+            "[results_300.md](results_300.md) by `python scripts/scale_study.py`.", "",
             f"- Machine: {machine()}",
             f"- Wall time of all runs: {self.res.total_seconds() / 60:.1f} min",
             f"- Seeds: {self.seeds} per Table 2 learned row, {self.cfg.other_seeds} per other "

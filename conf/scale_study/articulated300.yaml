@@ -1,0 +1,24 @@
+# The 300-scene comparison that the unsupervised training is accepted on
+# (`python scripts/scale_study.py`, docs/results_300.md): the full model and the no-consensus
+# ablation, one seed's pair side by side at one thread each, and DBSCAN on the same cold-start
+# flow. The training runs use the demo's configuration (merge term, split pieces ranked last).
+data:
+  kind: articulated
+  root: data/articulated_300
+  scenes: 300
+  seed: 0
+seeds: [15, 16, 17]
+# overrides of every training run; the time cap only guards a hung run (a run takes about
+# 31 min beside its pair on an AMD EPYC 2-core machine)
+train: [extras.num_threads=1, trainer.max_epochs=9, trainer.max_time=00:01:30:00, logger=csv]
+rows:
+  full: [experiment=demo]
+  abl: [experiment=demo, model=abl_flow_both]
+row_names:
+  full: full model (experiment=demo)
+  abl: no consensus (model=abl_flow_both)
+baseline: [dataset=articulated, model=dbscan, extras.num_threads=1, logger=csv]
+baseline_name: DBSCAN
+# the targets: the full model's mean test AP at least this far above the baseline's, and
+# above the no-consensus row's mean
+margin: 0.20

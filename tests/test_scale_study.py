@@ -1,0 +1,94 @@
+"""scripts/scale_study.py: the 300-scene comparison's commands, resume and document."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+import pytest
+
+from tests.helpers import ROOT, load_script
+
+SCORES = {"PQ": 0.4, "F1": 0.5, "Pre": 0.6, "Rec": 0.5, "mIoU": 0.4, "RI": 0.7}
+
+
+def fake_run(run_dir, ap, epoch=5):
+    run_dir.mkdir(parents=True)
+    metrics = {"AP": ap, **SCORES, "tested_epoch": epoch, "train_seconds": 1800.0,
+               "time_limit_reached": 0.0}
+    (run_dir / "metrics.json").write_text(json.dumps(metrics))
+
+
+def test_dry_run_prints_each_seeds_pair_and_the_baseline(tmp_path):
+    script = load_script("scale_study")
+    text = script.main(["--dry-run", "--root", str(tmp_path / "data"), "--out",
+                        str(tmp_path / "runs"), "--seeds", "3", "4"])
+    lines = text.splitlines()
+    assert len(lines) == 1 + 4 + 1  # generation, two rows x two seeds, DBSCAN
+    assert "multibody.data.generate articulated" in lines[0] and "--scenes 300" in lines[0]
+    abl = [line for line in lines if "model=abl_flow_both" in line]
+    assert len(abl) == 2 and all("experiment=demo" in line for line in abl)
+    assert "seed=4" in abl[1] and abl[1].endswith(f"hydra.run.dir={tmp_path / 'runs' / 'abl_s4'}")
+    assert "eval.py dataset=articulated model=dbscan" in lines[-1]
+
+
+def test_finished_runs_are_kept_and_tabulated(tmp_path, monkeypatch):
+    script = load_script("scale_study")
+    data, out, doc = tmp_path / "data", tmp_path / "runs", tmp_path / "doc.md"
+    (data / "mbs-sapien").mkdir(parents=True)
+    (data / "mbs-sapien" / "meta.json").write_text("{}")
+    fake_run(out / "full_s15", 0.474, 6)
+    fake_run(out / "abl_s15", 0.492, 8)
+    fake_run(out / "full_s16", 0.483)
+    fake_run(out / "baseline", 0.231)
+
+    def no_run(*args, **kwargs):
+        raise AssertionError("a finished run or present data was redone")
+
+    # abl_s16 is missing: the one command the study would run; stop it there
+    launched = []
+    monkeypatch.setattr(subprocess, "Popen", lambda cmd, **kw: launched.append(cmd) or no_run())
+    monkeypatch.setattr(subprocess, "run", no_run)
+    monkeypatch.setattr(script, "machine", lambda: "test machine")
+    with pytest.raises(AssertionError, match="redone"):
+        script.main(["--root", str(data), "--out", str(out), "--seeds", "15", "16",
+                     "--doc", str(doc)])
+    assert len(launched) == 1 and launched[0][-1] == f"hydra.run.dir={out / 'abl_s16'}"
+
+    monkeypatch.setattr(script, "run_all", lambda commands, out: None)
+    text = script.main(["--root", str(data), "--out", str(out), "--seeds", "15", "16",
+                        "--doc", str(doc)])
+    assert doc.read_text() == text
+    assert "| 15 | 47.4 | 49.2 | 23.1 |" in text and "| 16 | 48.3 | missing | 23.1 |" in text
+    assert "| mean ± std (1 seeds) | 47.4 | 49.2 | 23.1 |" in text
+    assert "20 AP above DBSCAN: **holds** (mean 47.4 against 43.1; per seed 1 of 1)" in text
+    assert "above no consensus (model=abl_flow_both): **does not hold** (mean 47.4 against " \
+           "49.2; ahead for 0 of 1 seeds; differences -1.8)" in text
+    assert "| no consensus (model=abl_flow_both) | 15 | 49.2 | 40.0 |" in text
+    assert text.rstrip().endswith("Not finished: abl_s16")
+
+
+def test_the_config_names_existing_configs():
+    cfg = load_script("scale_study").OmegaConf.load(ROOT / "conf/scale_study/articulated300.yaml")
+    for overrides in [*cfg.rows.values(), cfg.baseline]:
+        for override in overrides:
+            group, _, name = override.partition("=")
+            if group in ("experiment", "model", "dataset"):
+                assert (ROOT / "conf" / group / f"{name}.yaml").is_file(), override
+
+
+def test_a_gap_within_the_seed_spread_is_called_so(tmp_path, monkeypatch):
+    script = load_script("scale_study")
+    data, out = tmp_path / "data", tmp_path / "runs"
+    (data / "mbs-sapien").mkdir(parents=True)
+    (data / "mbs-sapien" / "meta.json").write_text("{}")
+    for name, ap in [("full_s15", 0.474), ("abl_s15", 0.492), ("full_s16", 0.483),
+                     ("abl_s16", 0.435), ("baseline", 0.231)]:
+        fake_run(out / name, ap)
+    monkeypatch.setattr(script, "machine", lambda: "test machine")
+    text = script.main(["--root", str(data), "--out", str(out), "--seeds", "15", "16",
+                        "--doc", str(tmp_path / "doc.md")])
+    assert "| mean ± std (2 seeds) | 47.8 ± 0.6 | 46.4 ± 4.0 | 23.1 |" in text
+    assert ("**inconclusive** (mean 47.8 against 46.4; ahead for 1 of 2 seeds; differences "
+            "-1.8, +4.8; their mean is within their spread)") in text
+    assert "Not finished" not in text
