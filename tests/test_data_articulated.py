@@ -13,6 +13,7 @@ from omegaconf import OmegaConf
 from scipy.spatial.distance import pdist
 
 from multibody.data import articulated as art
+from multibody.data.common import DataFormatError
 from multibody.data.flow_preds import DEFAULT_VIEW_SEL
 from multibody.data.meshes import PartSampler, transform_points
 from multibody.data.sapien import SapienDataModule, SapienDataset
@@ -142,6 +143,13 @@ def test_split_categories_replace_the_default_splits_and_keep_val_and_test_objec
             np.load(tmp_path / f"wide/mbs-sapien/data/{i:06d}.npz") as b,
         ):
             np.testing.assert_array_equal(a["pc"], b["pc"])
+    # a folder generated with other categories than the config asks for is refused, not read
+    for folder, options, other in [("default", {}, "wide"),
+                                   ("wide", {"split_categories": wide}, "default")]:
+        generate = {"kind": "articulated", "scenes": scenes, "seed": SEED, **options}
+        SapienDataModule(str(tmp_path / folder), generate=generate).prepare_data()
+        with pytest.raises(DataFormatError, match=r"categories.json: .*train holds \["):
+            SapienDataModule(str(tmp_path / other), generate=generate).prepare_data()
 
 
 @pytest.mark.parametrize(

@@ -478,13 +478,20 @@ class PairDataModule(L.LightningDataModule):
         """Generator keyword arguments that make it write what this DataModule reads."""
         return {}
 
+    def check_generated(self) -> None:
+        """Raise if the generated data already at ``root`` contradicts ``generate``
+        (subclasses check what their generator records)."""
+
     def prepare_data(self) -> None:
         """Generate the synthetic dataset on first use when ``generate`` is configured.
 
         ``generate`` = ``{kind, scenes, seed, **options}`` (see :mod:`multibody.data.generate`);
         real datasets leave it unset and must already be at ``root``.
         """
-        if self.generate is None or self.is_present():
+        if self.generate is None:
+            return
+        if self.is_present():
+            self.check_generated()
             return
         required = self.generator_options()
         clashes = [
