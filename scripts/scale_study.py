@@ -13,6 +13,7 @@ lists the finished runs only and names the missing ones.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shlex
 import subprocess
@@ -24,7 +25,7 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from multibody.report import Run, read_run
+from multibody.report import Run, parse_override, read_run
 from multibody.reproduce.document import machine
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,12 +57,22 @@ def shown(command: Sequence[str]) -> str:
     return "OMP_NUM_THREADS=1 python " + " ".join(shlex.quote(str(c)) for c in command)
 
 
-def finished(run_dir: Path) -> Run | None:
-    return read_run(run_dir) if (run_dir / "metrics.json").is_file() else None
+def finished(command: Sequence[str]) -> Run | None:
+    """The finished run of ``command`` (its ``hydra.run.dir`` holds ``metrics.json``), or None;
+    a finished run of other overrides there is refused rather than reported as this one."""
+    run_dir = Path(command[-1].split("=", 1)[1])
+    if not (run_dir / "metrics.json").is_file():
+        return None
+    run = read_run(run_dir)
+    given = sorted(f"{k}={v}" for k, v in run.overrides)
+    if run.overrides and given != sorted("=".join(parse_override(o)) for o in command[1:-1]):
+        raise ValueError(f"{run_dir} holds a run of other overrides ({' '.join(given)}); "
+                         "remove it or choose another --out")
+    return run
 
 
-def run_all(commands: Sequence[Sequence[str]], out: Path) -> None:
-    """Run the commands side by side, one thread each, and fail naming any that failed."""
+def run_all(commands: Sequence[Sequence[str]], out: Path) -> list[str]:
+    """Run the commands side by side, one thread each; the logs of those that failed."""
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     procs = []
     for command in commands:
@@ -69,9 +80,16 @@ def run_all(commands: Sequence[Sequence[str]], out: Path) -> None:
         with log.open("w") as handle:
             procs.append((subprocess.Popen([sys.executable, *command], cwd=ROOT, env=env,
                                            stdout=handle, stderr=subprocess.STDOUT), log))
-    failed = [str(log) for proc, log in procs if proc.wait() != 0]
-    if failed:
-        raise RuntimeError(f"runs failed, see {', '.join(failed)}")
+    return [str(log) for proc, log in procs if proc.wait() != 0]
+
+
+def check_scenes(root: Path, scenes: int) -> None:
+    """The data at ``root`` must be the configured number of scenes, which the document states."""
+    meta = root / "mbs-sapien" / "meta.json"
+    found = sum(len(ids) for ids in json.loads(meta.read_text()).values())
+    if found != scenes:
+        raise ValueError(f"{meta}: {found} scenes, the study's config asks for {scenes}; "
+                         "generate them into another --root")
 
 
 def mean_std(values: Sequence[float]) -> str:
@@ -94,8 +112,9 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
         f"- Machine: {machine()}",
         f"- Data: `{cfg.data.kind}`, {cfg.data.scenes} scenes (seed {cfg.data.seed}), split by "
         "object category as SAPIEN's; test AP on the unseen test categories",
-        "- Each seed's two training runs ran side by side at one thread each; one-thread "
-        "training is deterministic on one machine type", "",
+        "- Each seed's two training runs are started side by side at one thread each "
+        "(a resumed run may have run alone); one-thread training is deterministic on one "
+        "machine type", "",
         "Commands:", "", "```bash", *commands, "```", "",
         "| seed | " + " | ".join(names) + f" | {cfg.baseline_name} (same flow) |",
         "|---|" + "---:|" * (len(rows) + 1),
@@ -103,18 +122,20 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
     # in percent before any mean, so that the table and the targets round the same numbers
     ap = {key: run.metrics["AP"] * 100 for key, run in runs.items()}
     base = baseline.metrics["AP"] * 100 if baseline else float("nan")
+    base_cell = f"{base:.1f}" if baseline else "missing"
     for seed in seeds:
         cells = [f"{ap[r, seed]:.1f}" if (r, seed) in ap else "missing" for r in rows]
-        lines.append(f"| {seed} | " + " | ".join(cells) + f" | {base:.1f} |")
+        lines.append(f"| {seed} | " + " | ".join(cells) + f" | {base_cell} |")
     both = [s for s in seeds if all((r, s) in runs for r in rows)]
     if both:
-        lines.append(f"| mean ± std ({len(both)} seeds) | " + " | ".join(
-            mean_std([ap[r, s] for s in both]) for r in rows) + f" | {base:.1f} |")
+        lines.append(f"| mean ± std ({len(both)} seed{'s' * (len(both) > 1)}) | " + " | ".join(
+            mean_std([ap[r, s] for s in both]) for r in rows) + f" | {base_cell} |")
     lines.append("")
     if both and baseline:
         full, abl = (np.array([ap[r, s] for s in both]) for r in rows[:2])
         need, gaps = base + cfg.margin * 100, full - abl
-        within = len(gaps) > 1 and abs(gaps.mean()) < gaps.std(ddof=1)
+        # a gap smaller than its own seed-to-seed spread (or one seed's) says nothing
+        within = len(gaps) < 2 or abs(gaps.mean()) < gaps.std(ddof=1)
         verdict = ("inconclusive" if within else
                    "holds" if full.mean() > abl.mean() else "does not hold")
         lines += [
@@ -127,7 +148,9 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
             f"**{verdict}** (mean {full.mean():.1f} against {abl.mean():.1f}; ahead for "
             f"{(gaps > 0).sum()} of {len(full)} seeds; differences "
             + ", ".join(f"{g:+.1f}" for g in gaps)
-            + ("; their mean is within their spread" if within else "") + ")", ""]
+            + ("; one seed" if len(gaps) < 2 else
+               "; their mean is within one standard deviation of them" if within else "")
+            + ")", ""]
     lines += ["Every run (test split, the checkpoint selected by validation AP):", "",
               "| run | seed | " + " | ".join(SCORES) + " | tested epoch | train min |",
               "|---|---:|" + "---:|" * (len(SCORES) + 2)]
@@ -172,18 +195,22 @@ def main(argv: Sequence[str] | None = None) -> str:
     out.mkdir(parents=True, exist_ok=True)
     if not (root / "mbs-sapien" / "meta.json").is_file():
         subprocess.run([sys.executable, *plan[0][1]], cwd=ROOT, check=True)
+    check_scenes(root, cfg.data.scenes)
+    failed = []
     for seed in cfg.seeds:
-        run_all([c for (row, s), c in plan[1:-1] if s == seed
-                 and finished(out / f"{row}_s{seed}") is None], out)
-    if finished(out / "baseline") is None:
-        run_all([plan[-1][1]], out)
-    runs = {key: run for key, _ in plan[1:-1] if (run := finished(out / f"{key[0]}_s{key[1]}"))}
+        failed += run_all([c for (_, s), c in plan[1:-1] if s == seed and finished(c) is None],
+                          out)
+    if finished(plan[-1][1]) is None:
+        failed += run_all([plan[-1][1]], out)
+    runs = {key: run for key, c in plan[1:-1] if (run := finished(c))}
     command_line = "python scripts/scale_study.py " + " ".join(
         shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
-    text = document(cfg, runs, finished(out / "baseline"), commands, command_line.strip())
+    text = document(cfg, runs, finished(plan[-1][1]), commands, command_line.strip())
     Path(args.doc).parent.mkdir(parents=True, exist_ok=True)
     Path(args.doc).write_text(text)
     print(text)
+    if failed:
+        raise RuntimeError(f"runs failed (the document lists the others), see {', '.join(failed)}")
     return text
 
 

@@ -88,10 +88,13 @@ def test_sweep_directory_rows_per_cell(tmp_path):
         make_run(sweep, str(job), {**BASE, "AP": ap}, "ours_unsup", "articulated", seed,
                  [f"model.alpha={alpha}", f"seed={seed}", "logger=csv",
                   f"ckpt_path=/runs/{job}/last.ckpt"])
+    # the same cell typed in another order and with a forced seed still joins its row
+    make_run(tmp_path, "again", {**BASE, "AP": 0.64}, "ours_unsup", "articulated", 3,
+             ["logger=csv", "++seed=3", "model.alpha=0.9"])
     dbscan = make_run(tmp_path, "dbscan", BASE, "dbscan", "articulated", 0, ["model=dbscan"])
-    text = main([str(sweep), str(dbscan)])
+    text = main([str(sweep), str(tmp_path / "again"), str(dbscan)])
     assert "| ours_unsup model.alpha=0.5 | 2 | 42.0 ± 2.8 |" in text
-    assert "| ours_unsup model.alpha=0.9 | 2 | 61.0 ± 1.4 |" in text
+    assert "| ours_unsup model.alpha=0.9 | 3 | 62.0 ± 2.0 |" in text
     assert "| dbscan | 1 | 63.8 |" in text and "logger" not in text and "seed=" not in text
 
 
@@ -104,3 +107,11 @@ def test_sweep_directory_errors(tmp_path):
     make_run(tmp_path, "0", BASE).joinpath("metrics.json").unlink()
     with pytest.raises(FileNotFoundError, match="0/metrics.json"):
         main([str(tmp_path)])
+
+
+def test_parse_override():
+    from multibody.report import parse_override
+
+    assert parse_override("+a.b=x=y") == ("a.b", "x=y")
+    assert parse_override("++seed=2") == ("seed", "2")
+    assert parse_override("~trainer.max_time") == ("trainer.max_time", "~")

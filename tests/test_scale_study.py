@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 
 import pytest
@@ -12,8 +13,19 @@ from tests.helpers import ROOT, load_script
 SCORES = {"PQ": 0.4, "F1": 0.5, "Pre": 0.6, "Rec": 0.5, "mIoU": 0.4, "RI": 0.7}
 
 
-def fake_run(run_dir, ap, epoch=5):
+def fake_data(root, scenes=300):
+    (root / "mbs-sapien").mkdir(parents=True)
+    ids = list(range(scenes))
+    meta = {"train": ids[: scenes * 7 // 10], "val": ids[scenes * 7 // 10: scenes * 8 // 10],
+            "test": ids[scenes * 8 // 10:]}
+    (root / "mbs-sapien" / "meta.json").write_text(json.dumps(meta))
+
+
+def fake_run(run_dir, ap, epoch=5, overrides=None):
     run_dir.mkdir(parents=True)
+    if overrides is not None:
+        (run_dir / ".hydra").mkdir()
+        (run_dir / ".hydra" / "overrides.yaml").write_text("".join(f"- {o}\n" for o in overrides))
     metrics = {"AP": ap, **SCORES, "tested_epoch": epoch, "train_seconds": 1800.0,
                "time_limit_reached": 0.0}
     (run_dir / "metrics.json").write_text(json.dumps(metrics))
@@ -35,8 +47,7 @@ def test_dry_run_prints_each_seeds_pair_and_the_baseline(tmp_path):
 def test_finished_runs_are_kept_and_tabulated(tmp_path, monkeypatch):
     script = load_script("scale_study")
     data, out, doc = tmp_path / "data", tmp_path / "runs", tmp_path / "doc.md"
-    (data / "mbs-sapien").mkdir(parents=True)
-    (data / "mbs-sapien" / "meta.json").write_text("{}")
+    fake_data(data)
     fake_run(out / "full_s15", 0.474, 6)
     fake_run(out / "abl_s15", 0.492, 8)
     fake_run(out / "full_s16", 0.483)
@@ -55,15 +66,15 @@ def test_finished_runs_are_kept_and_tabulated(tmp_path, monkeypatch):
                      "--doc", str(doc)])
     assert len(launched) == 1 and launched[0][-1] == f"hydra.run.dir={out / 'abl_s16'}"
 
-    monkeypatch.setattr(script, "run_all", lambda commands, out: None)
+    monkeypatch.setattr(script, "run_all", lambda commands, out: [])
     text = script.main(["--root", str(data), "--out", str(out), "--seeds", "15", "16",
                         "--doc", str(doc)])
     assert doc.read_text() == text
     assert "| 15 | 47.4 | 49.2 | 23.1 |" in text and "| 16 | 48.3 | missing | 23.1 |" in text
-    assert "| mean ± std (1 seeds) | 47.4 | 49.2 | 23.1 |" in text
+    assert "| mean ± std (1 seed) | 47.4 | 49.2 | 23.1 |" in text
     assert "20 AP above DBSCAN: **holds** (mean 47.4 against 43.1; per seed 1 of 1)" in text
-    assert "above no consensus (model=abl_flow_both): **does not hold** (mean 47.4 against " \
-           "49.2; ahead for 0 of 1 seeds; differences -1.8)" in text
+    assert "above no consensus (model=abl_flow_both): **inconclusive** (mean 47.4 against " \
+           "49.2; ahead for 0 of 1 seeds; differences -1.8; one seed)" in text
     assert "| no consensus (model=abl_flow_both) | 15 | 49.2 | 40.0 |" in text
     assert text.rstrip().endswith("Not finished: abl_s16")
 
@@ -80,8 +91,7 @@ def test_the_config_names_existing_configs():
 def test_a_gap_within_the_seed_spread_is_called_so(tmp_path, monkeypatch):
     script = load_script("scale_study")
     data, out = tmp_path / "data", tmp_path / "runs"
-    (data / "mbs-sapien").mkdir(parents=True)
-    (data / "mbs-sapien" / "meta.json").write_text("{}")
+    fake_data(data)
     for name, ap in [("full_s15", 0.474), ("abl_s15", 0.492), ("full_s16", 0.483),
                      ("abl_s16", 0.435), ("baseline", 0.231)]:
         fake_run(out / name, ap)
@@ -90,5 +100,33 @@ def test_a_gap_within_the_seed_spread_is_called_so(tmp_path, monkeypatch):
                         "--doc", str(tmp_path / "doc.md")])
     assert "| mean ± std (2 seeds) | 47.8 ± 0.6 | 46.4 ± 4.0 | 23.1 |" in text
     assert ("**inconclusive** (mean 47.8 against 46.4; ahead for 1 of 2 seeds; differences "
-            "-1.8, +4.8; their mean is within their spread)") in text
+            "-1.8, +4.8; their mean is within one standard deviation of them)") in text
     assert "Not finished" not in text
+
+
+def test_wrong_data_other_overrides_and_failed_runs_are_named(tmp_path, monkeypatch):
+    script = load_script("scale_study")
+    data, out, doc = tmp_path / "data", tmp_path / "runs", tmp_path / "doc.md"
+    args = ["--root", str(data), "--out", str(out), "--seeds", "15", "--doc", str(doc)]
+    monkeypatch.setattr(script, "machine", lambda: "test machine")
+    fake_data(data, scenes=12)
+    with pytest.raises(ValueError, match="meta.json: 12 scenes, the study's config asks for 300"):
+        script.main(args)
+    shutil.rmtree(data)
+    fake_data(data)
+    # a finished run of another command in the run's folder is not taken for this one
+    fake_run(out / "full_s15", 0.474, overrides=["experiment=demo", "seed=99"])
+    with pytest.raises(ValueError, match="full_s15 holds a run of other overrides"):
+        script.main(args)
+    shutil.rmtree(out / "full_s15")
+    # the run of the planned command, its overrides in another order, is kept
+    planned = script.train_command(script.OmegaConf.load(
+        ROOT / "conf/scale_study/articulated300.yaml"), "full", 15, data.resolve(), out.resolve())
+    fake_run(out / "full_s15", 0.474, overrides=planned[-2:0:-1])
+    # the ablation run fails, the baseline is not run: the document is written, then the error
+    monkeypatch.setattr(script, "run_all", lambda commands, out: [f"{len(commands)} failed"])
+    with pytest.raises(RuntimeError, match="runs failed .*1 failed"):
+        script.main(args)
+    text = doc.read_text()
+    assert "| 15 | 47.4 | missing | missing |" in text
+    assert text.rstrip().endswith("Not finished: abl_s15, baseline")

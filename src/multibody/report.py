@@ -98,9 +98,17 @@ def read_run(run_dir: str | Path) -> Run:
     overrides_file = run_dir / ".hydra" / "overrides.yaml"
     overrides = ()
     if overrides_file.is_file():
-        overrides = tuple(tuple(str(item).split("=", 1)) for item in
-                          OmegaConf.load(overrides_file) if "=" in str(item))
+        overrides = tuple(parse_override(str(item)) for item in OmegaConf.load(overrides_file))
     return Run(run_dir, dataset, model, seed, metrics, overrides)
+
+
+def parse_override(text: str) -> tuple[str, str]:
+    """``(key, value)`` of a Hydra override: ``+``/``++`` (add, force-add) leave the key as it
+    is; ``~key`` (delete) is the value ``~`` of its key."""
+    if text.startswith("~"):
+        return text[1:].split("=", 1)[0], "~"
+    key, _, value = text.partition("=")
+    return key.lstrip("+"), value
 
 
 def run_directories(paths: Sequence[str | Path]) -> list[Path]:
@@ -130,7 +138,7 @@ def row_labels(runs: Sequence[Run]) -> list[str]:
         members = [dict(r.overrides) for r in runs if (r.dataset, r.model) == model]
         keys = {k for given in members for k in given} - set(ROW_KEYS)
         split_keys[model] = {k for k in keys if len({given.get(k) for given in members}) > 1}
-    return [" ".join([r.model] + [f"{k}={v}" for k, v in r.overrides
+    return [" ".join([r.model] + [f"{k}={v}" for k, v in sorted(r.overrides)
                                   if k in split_keys[r.dataset, r.model]]) for r in runs]
 
 

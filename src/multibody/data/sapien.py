@@ -303,7 +303,8 @@ class SapienDataModule(PairDataModule):
         """Refuse articulated data whose splits hold other categories than ``generate`` asks
         for (e.g. written by the CLI into ``dataset=articulated_wide``'s folder), which would
         otherwise be read as if it were what the config describes. Folders whose
-        ``categories.json`` names no generated categories (URDF conversions) are not checked."""
+        ``categories.json`` names anything but generated categories (URDF conversions) are not
+        checked."""
         from multibody.data.articulated import CATEGORIES, resolve_split_categories
 
         folder = self.root / self.subset
