@@ -57,10 +57,15 @@ def shown(command: Sequence[str]) -> str:
     return "OMP_NUM_THREADS=1 python " + " ".join(shlex.quote(str(c)) for c in command)
 
 
+def run_dir_of(command: Sequence[str]) -> Path:
+    """The ``hydra.run.dir`` that every planned command ends with."""
+    return Path(command[-1].split("=", 1)[1])
+
+
 def finished(command: Sequence[str]) -> Run | None:
     """The finished run of ``command`` (its ``hydra.run.dir`` holds ``metrics.json``), or None;
     a finished run of other overrides there is refused rather than reported as this one."""
-    run_dir = Path(command[-1].split("=", 1)[1])
+    run_dir = run_dir_of(command)
     if not (run_dir / "metrics.json").is_file():
         return None
     run = read_run(run_dir)
@@ -76,7 +81,7 @@ def run_all(commands: Sequence[Sequence[str]], out: Path) -> list[str]:
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     procs = []
     for command in commands:
-        log = out / (Path(command[-1].split("=", 1)[1]).name + ".log")
+        log = out / (run_dir_of(command).name + ".log")
         with log.open("w") as handle:
             procs.append((subprocess.Popen([sys.executable, *command], cwd=ROOT, env=env,
                                            stdout=handle, stderr=subprocess.STDOUT), log))
