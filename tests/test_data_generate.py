@@ -11,8 +11,9 @@ import pytest
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
-from multibody.data.common import PairDataModule
-from multibody.data.generate import generate, generator_options, main
+from multibody.config import compose_run
+from multibody.data.common import DataFormatError, PairDataModule
+from multibody.data.generate import generate, generate_dataset, generator_options, main
 from multibody.data.kittisf import KITTISFDataModule
 from multibody.data.ogc import OGCDRDataModule
 from multibody.data.rooms import generate_single_view
@@ -120,3 +121,66 @@ def test_cli_writes_the_requested_scenes(tmp_path: Path, capsys: pytest.CaptureF
     meta = json.loads((tmp_path / "mbs-sapien" / "meta.json").read_text())
     assert sorted(meta["train"] + meta["val"] + meta["test"]) == [0, 1]
     assert "wrote 2 articulated scenes" in capsys.readouterr().out
+
+
+def test_cli_forwards_key_value_options(tmp_path: Path) -> None:
+    main(["articulated", "--out", str(tmp_path), "--scenes", "2", "num_points=64",
+          "noise.outlier_fraction=0", "noise.smooth_sigma=0", "noise.smooth_relative=0",
+          "noise.jitter_sigma=0"])
+    ds = SapienDataset(tmp_path, split="train", num_points=64)
+    pair = ds.load_pair(0)
+    assert pair["pc1"].shape == (64, 3)
+    np.testing.assert_allclose(ds.load_precomputed_flow(0), pair["flow"], atol=1e-6)
+
+
+def test_cli_dataset_mode_writes_what_the_config_reads(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    out = tmp_path / "wide"
+    main(["--dataset", "articulated_wide", "--out", str(out), "--scenes", "14",
+          "num_points=128"])
+    printed = capsys.readouterr().out
+    assert f"dataset=articulated_wide: wrote {out}" in printed
+    names = json.loads((out / "mbs-sapien" / "categories.json").read_text())
+    meta = json.loads((out / "mbs-sapien" / "meta.json").read_text())
+    train = {names[f"{i:06d}"] for i in meta["train"]}
+    assert {"folding_knife", "stapler"} <= train  # the wide config's split, not the default
+    overrides = printed.split("python train.py ")[1].split()
+    assert "++dataset.datamodule.generate.num_points=128" in overrides
+    # the printed command reads the data as it is (the category check passes) ...
+    cfg = compose_run("train", overrides, tmp_path / "run")
+    instantiate(cfg.dataset.datamodule).prepare_data()
+    stamp = (out / "mbs-sapien" / "meta.json").stat().st_mtime_ns
+    assert generate_dataset("articulated_wide", out, 14, num_points=128) == (overrides, False)
+    assert (out / "mbs-sapien" / "meta.json").stat().st_mtime_ns == stamp
+    # ... and the default articulated config refuses it, naming the file
+    cfg = compose_run("train", ["dataset=articulated", f"dataset.datamodule.root={out}"],
+                      tmp_path / "run")
+    with pytest.raises(DataFormatError, match="categories.json"):
+        instantiate(cfg.dataset.datamodule).prepare_data()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["articulated", "--dataset", "articulated"], "either one KIND or --dataset"),
+        ([], "either one KIND or --dataset"),
+        (["spheres"], "unknown KIND 'spheres'"),
+        (["articulated", "=3"], "KEY=VALUE"),
+    ],
+)
+def test_cli_refuses_bad_arguments(
+    tmp_path: Path, capsys: pytest.CaptureFixture, argv: list[str], message: str
+) -> None:
+    with pytest.raises(SystemExit):
+        main([*argv, "--out", str(tmp_path / "x")])
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+def test_dataset_mode_names_configs_it_cannot_generate(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="no dataset config 'articulatd'"):
+        generate_dataset("articulatd", tmp_path / "x")
+    with pytest.raises(ValueError, match="dataset=sapien reads a real dataset"):
+        generate_dataset("sapien", tmp_path / "x")
+    assert not (tmp_path / "x").exists()

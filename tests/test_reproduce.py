@@ -357,6 +357,11 @@ def test_document_names_runs_their_time_cap_stopped_and_the_plan_can_drop_the_ca
     assert time_cap_note([old]) == []
     uncapped = trained("abl_global", cap="seed=10", time_limit_reached=0.0)
     assert "none (`--no-time-caps`)" in time_cap_note([uncapped])[0]
+    deleted = trained("abl_no_se3", cap="~trainer.max_time", time_limit_reached=0.0)
+    assert "none (`--no-time-caps`)" in time_cap_note([deleted])[0]
+    forced = trained("abl_flow_current", cap="++trainer.max_time=00:00:06:00",
+                     time_limit_reached=0.0)
+    assert "no run reached its cap" in time_cap_note([forced])[0]
 
     cfg = load_study_config("small")
     capped_plan = unique_jobs(Planner(cfg, tmp_path / "a").plan(GROUPS))

@@ -21,9 +21,9 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
+from multibody.config import compose_run
 from multibody.report import TABLE_KEYS, Row, Run, aggregate, format_cell, read_metrics
 from multibody.reproduce import plots
-from multibody.reproduce.runner import compose_run
 from multibody.reproduce.study import Job, is_time_cap, read_job_record, sensitivity_row
 
 Lookup = Callable[[str, str], Row | None]

@@ -142,7 +142,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, float]:
     args = parser.parse_args(argv)
     if args.steps < 1:
         parser.error(f"--steps must be >= 1, got {args.steps}")
-    from multibody.reproduce.runner import compose_run
+    from multibody.config import compose_run
 
     cfg = compose_run("train", args.overrides, Path(args.out))
     results = run_probe(cfg, args.steps, args.batch_size, args.lr, args.train_backbone,

@@ -13,7 +13,6 @@ from __future__ import annotations
 import importlib.util
 import json
 import logging
-import os
 import shutil
 import time
 import traceback
@@ -21,36 +20,16 @@ from collections.abc import Callable, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
 
-from hydra import compose, initialize_config_dir
-from hydra.core.global_hydra import GlobalHydra
-from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig, OmegaConf, open_dict
+from omegaconf import DictConfig, OmegaConf
 
+from multibody.config import PROJECT_ROOT, compose_run
 from multibody.export import resolve_checkpoint
 from multibody.reproduce.study import Job, jobs_to_run
 from multibody.training.pipeline import run_eval, run_train, write_metrics
 
 log = logging.getLogger(__name__)
 
-ROOT = Path(__file__).resolve().parents[3]
-TRAIN_CONF = ROOT / "conf"
-COMPLEXITY_SCRIPT = ROOT / "benchmarks" / "complexity.py"
-
-
-def compose_run(config_name: str, overrides: Sequence[str], run_dir: Path) -> DictConfig:
-    """``conf/<config_name>.yaml`` with ``overrides``, as Hydra would compose it for a run
-    whose output directory is ``run_dir`` (``${hydra:...}`` interpolations resolve)."""
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(version_base="1.3", config_dir=str(TRAIN_CONF)):
-        cfg = compose(config_name=config_name, overrides=list(overrides),
-                      return_hydra_config=True)
-    with open_dict(cfg):
-        cfg.hydra.runtime.output_dir = str(Path(run_dir).resolve())
-        cfg.hydra.runtime.cwd = os.getcwd()
-        cfg.hydra.job.num = 0
-        cfg.hydra.job.id = "0"
-    HydraConfig.instance().set_config(cfg)
-    return cfg
+COMPLEXITY_SCRIPT = PROJECT_ROOT / "benchmarks" / "complexity.py"
 
 
 def save_hydra_files(cfg: DictConfig, overrides: Sequence[str], run_dir: Path) -> None:

@@ -17,7 +17,10 @@ from typing import Any
 
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
-CONF_DIR = Path(__file__).resolve().parents[3] / "conf" / "reproduce"
+from multibody import config
+from multibody.report import parse_override
+
+CONF_DIR = config.CONF_DIR / "reproduce"
 #: the study's groups, in the order the document shows them
 GROUPS = ("table2", "table1", "table34", "pilot_a", "pilot_c", "sensitivity", "complexity")
 #: job kinds: a train.py run, an eval.py run, the pilot (c) motion-head probe, a size count
@@ -135,8 +138,9 @@ def seeds_of(cfg: DictConfig, count: int) -> list[int]:
 
 def is_time_cap(override: str) -> bool:
     """Whether a Hydra override (``+``/``++`` prefixes included) sets the wall-clock cap
-    ``trainer.max_time``."""
-    return override.lstrip("+").split("=", 1)[0] == "trainer.max_time"
+    ``trainer.max_time`` (``~trainer.max_time``, which deletes it, does not)."""
+    key, value = parse_override(override)
+    return key == "trainer.max_time" and value != "~"
 
 
 class Planner:
