@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
+from scipy import stats
 
 from multibody.report import Run, parse_override, read_run
 from multibody.reproduce.document import machine
@@ -104,6 +105,16 @@ def mean_std(values: Sequence[float]) -> str:
     return f"{values.mean():.1f} ± {values.std(ddof=1):.1f}"
 
 
+def paired_interval(gaps: np.ndarray, confidence: float) -> tuple[float, float] | None:
+    """The ``confidence`` interval of the mean per-seed difference (Student's t over the
+    seeds, which pair the runs), or None for one seed. Unlike the seeds' own spread, it
+    narrows as seeds are added."""
+    if len(gaps) < 2:
+        return None
+    half = stats.t.ppf(0.5 + confidence / 2, len(gaps) - 1) * gaps.std(ddof=1) / np.sqrt(len(gaps))
+    return gaps.mean() - half, gaps.mean() + half
+
+
 def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | None,
              commands: Sequence[str], command_line: str) -> str:
     """The markdown of the finished runs: per-seed AP, the two targets, every run's row."""
@@ -139,10 +150,12 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
     if both and baseline:
         full, abl = (np.array([ap[r, s] for s in both]) for r in rows[:2])
         need, gaps = base + cfg.margin * 100, full - abl
-        # a gap smaller than its own seed-to-seed spread (or one seed's) says nothing
-        within = len(gaps) < 2 or abs(gaps.mean()) < gaps.std(ddof=1)
-        verdict = ("inconclusive" if within else
-                   "holds" if full.mean() > abl.mean() else "does not hold")
+        interval = paired_interval(gaps, cfg.confidence)
+        verdict = ("inconclusive" if interval is None or interval[0] <= 0 <= interval[1] else
+                   "holds" if interval[0] > 0 else "does not hold")
+        spread = ("one seed" if interval is None else
+                  f"mean {gaps.mean():+.1f}, {cfg.confidence * 100:.0f} % interval "
+                  f"{interval[0]:+.1f} to {interval[1]:+.1f} (paired t over {len(gaps)} seeds)")
         lines += [
             "Targets, on the seeds with both runs:", "",
             f"- {names[0]} at least {cfg.margin * 100:.0f} AP above {cfg.baseline_name}: "
@@ -152,10 +165,7 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
             f"- {names[0]} above {names[1]}: "
             f"**{verdict}** (mean {full.mean():.1f} against {abl.mean():.1f}; ahead for "
             f"{(gaps > 0).sum()} of {len(full)} seeds; differences "
-            + ", ".join(f"{g:+.1f}" for g in gaps)
-            + ("; one seed" if len(gaps) < 2 else
-               "; their mean is within one standard deviation of them" if within else "")
-            + ")", ""]
+            + ", ".join(f"{g:+.1f}" for g in gaps) + f"; {spread})", ""]
     lines += ["Every run (test split, the checkpoint selected by validation AP):", "",
               "| run | seed | " + " | ".join(SCORES) + " | tested epoch | train min |",
               "|---|---:|" + "---:|" * (len(SCORES) + 2)]

@@ -88,7 +88,7 @@ def test_the_config_names_existing_configs():
                 assert (ROOT / "conf" / group / f"{name}.yaml").is_file(), override
 
 
-def test_a_gap_within_the_seed_spread_is_called_so(tmp_path, monkeypatch):
+def test_a_gap_two_seeds_cannot_resolve_is_called_so(tmp_path, monkeypatch):
     script = load_script("scale_study")
     data, out = tmp_path / "data", tmp_path / "runs"
     fake_data(data)
@@ -100,8 +100,34 @@ def test_a_gap_within_the_seed_spread_is_called_so(tmp_path, monkeypatch):
                         "--doc", str(tmp_path / "doc.md")])
     assert "| mean ± std (2 seeds) | 47.8 ± 0.6 | 46.4 ± 4.0 | 23.1 |" in text
     assert ("**inconclusive** (mean 47.8 against 46.4; ahead for 1 of 2 seeds; differences "
-            "-1.8, +4.8; their mean is within one standard deviation of them)") in text
+            "-1.8, +4.8; mean +1.5, 95 % interval -40.4 to +43.4 (paired t over 2 seeds))"
+            ) in text
     assert "Not finished" not in text
+
+
+@pytest.mark.parametrize(
+    ("full", "abl", "verdict", "interval"),
+    [  # gaps of 2-2.5 AP on every seed: the interval leaves zero
+        ([0.40, 0.45, 0.50], [0.38, 0.425, 0.48], "holds", "+1.4 to +2.9"),
+        ([0.38, 0.425, 0.48], [0.40, 0.45, 0.50], "does not hold", "-2.9 to -1.4"),
+        # a gap as large, but one whose sign flips between seeds
+        ([0.40, 0.45, 0.50], [0.38, 0.47, 0.48], "inconclusive", "-5.1 to +6.4"),
+    ],
+)
+def test_the_verdict_follows_the_paired_interval(tmp_path, monkeypatch, full, abl, verdict,
+                                                 interval):
+    script = load_script("scale_study")
+    data, out = tmp_path / "data", tmp_path / "runs"
+    fake_data(data)
+    fake_run(out / "baseline", 0.231)
+    for seed, (f, a) in enumerate(zip(full, abl, strict=True), start=15):
+        fake_run(out / f"full_s{seed}", f)
+        fake_run(out / f"abl_s{seed}", a)
+    monkeypatch.setattr(script, "machine", lambda: "test machine")
+    text = script.main(["--root", str(data), "--out", str(out), "--seeds", "15", "16", "17",
+                        "--doc", str(tmp_path / "doc.md")])
+    assert f"above no consensus (model=abl_flow_both): **{verdict}**" in text
+    assert f"95 % interval {interval} (paired t over 3 seeds)" in text
 
 
 def test_wrong_data_other_overrides_and_failed_runs_are_named(tmp_path, monkeypatch):
