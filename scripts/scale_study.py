@@ -107,9 +107,11 @@ def mean_std(values: Sequence[float]) -> str:
 
 def paired_interval(gaps: np.ndarray, confidence: float) -> tuple[float, float] | None:
     """The ``confidence`` interval of the mean per-seed difference (Student's t over the
-    seeds, which pair the runs), or None for one seed. Unlike the seeds' own spread, it
-    narrows as seeds are added."""
-    if len(gaps) < 2:
+    seeds, which pair the runs), or None for one seed or a missing score. Unlike the seeds'
+    own spread, it narrows as seeds are added."""
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence must lie in (0, 1), got {confidence}")
+    if len(gaps) < 2 or not np.isfinite(gaps).all():
         return None
     half = stats.t.ppf(0.5 + confidence / 2, len(gaps) - 1) * gaps.std(ddof=1) / np.sqrt(len(gaps))
     return gaps.mean() - half, gaps.mean() + half
@@ -153,7 +155,7 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
         interval = paired_interval(gaps, cfg.confidence)
         verdict = ("inconclusive" if interval is None or interval[0] <= 0 <= interval[1] else
                    "holds" if interval[0] > 0 else "does not hold")
-        spread = ("one seed" if interval is None else
+        spread = ("one seed" if len(gaps) < 2 else "a score is missing" if interval is None else
                   f"mean {gaps.mean():+.1f}, {cfg.confidence * 100:.0f} % interval "
                   f"{interval[0]:+.1f} to {interval[1]:+.1f} (paired t over {len(gaps)} seeds)")
         lines += [

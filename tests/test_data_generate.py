@@ -4,16 +4,24 @@ DataModules forward their own options (subset) and refuse unknown dataset option
 from __future__ import annotations
 
 import json
+import shlex
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
 from multibody.config import compose_run
 from multibody.data.common import DataFormatError, PairDataModule
-from multibody.data.generate import generate, generate_dataset, generator_options, main
+from multibody.data.generate import (
+    generate,
+    generate_dataset,
+    generator_options,
+    hydra_value,
+    main,
+)
 from multibody.data.kittisf import KITTISFDataModule
 from multibody.data.ogc import OGCDRDataModule
 from multibody.data.rooms import generate_single_view
@@ -133,10 +141,19 @@ def test_cli_forwards_key_value_options(tmp_path: Path) -> None:
     np.testing.assert_allclose(ds.load_precomputed_flow(0), pair["flow"], atol=1e-6)
 
 
+def reads_back(overrides: list[str], run_dir: Path) -> SapienDataModule:
+    """The DataModule that ``train.py`` composes from ``overrides``, set up for fitting (which
+    reads the first pair of each split: count of points, categories)."""
+    datamodule = instantiate(compose_run("train", overrides, run_dir).dataset.datamodule)
+    datamodule.prepare_data()
+    datamodule.setup("fit")
+    return datamodule
+
+
 def test_cli_dataset_mode_writes_what_the_config_reads(
     tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
-    out = tmp_path / "wide"
+    out = tmp_path / "my data" / "wide"  # the printed command must quote the space
     main(["--dataset", "articulated_wide", "--out", str(out), "--scenes", "14",
           "num_points=128"])
     printed = capsys.readouterr().out
@@ -145,19 +162,40 @@ def test_cli_dataset_mode_writes_what_the_config_reads(
     meta = json.loads((out / "mbs-sapien" / "meta.json").read_text())
     train = {names[f"{i:06d}"] for i in meta["train"]}
     assert {"folding_knife", "stapler"} <= train  # the wide config's split, not the default
-    overrides = printed.split("python train.py ")[1].split()
+    overrides = shlex.split(printed.split("python train.py ")[1])
     assert "++dataset.datamodule.generate.num_points=128" in overrides
-    # the printed command reads the data as it is (the category check passes) ...
-    cfg = compose_run("train", overrides, tmp_path / "run")
-    instantiate(cfg.dataset.datamodule).prepare_data()
+    # the printed command reads the data as it is: 128 points, the wide categories ...
+    datamodule = reads_back(overrides, tmp_path / "run")
+    assert datamodule.dataset("train").load_pair(0)["pc1"].shape == (128, 3)
     stamp = (out / "mbs-sapien" / "meta.json").stat().st_mtime_ns
     assert generate_dataset("articulated_wide", out, 14, num_points=128) == (overrides, False)
     assert (out / "mbs-sapien" / "meta.json").stat().st_mtime_ns == stamp
     # ... and the default articulated config refuses it, naming the file
-    cfg = compose_run("train", ["dataset=articulated", f"dataset.datamodule.root={out}"],
+    cfg = compose_run("train", ["dataset=articulated", f"dataset.datamodule.root='{out}'"],
                       tmp_path / "run")
     with pytest.raises(DataFormatError, match="categories.json"):
         instantiate(cfg.dataset.datamodule).prepare_data()
+
+
+def test_dataset_mode_sets_null_and_list_options_as_given(tmp_path: Path) -> None:
+    out = tmp_path / "default_split"
+    overrides, written = generate_dataset("articulated_wide", out, 14, num_points=128,
+                                          split_categories=None, camera={"distance": [3.0, 3.0]})
+    assert written and "++dataset.datamodule.generate.split_categories=null" in overrides
+    assert "++dataset.datamodule.generate.camera.distance=[3.0,3.0]" in overrides
+    names = json.loads((out / "mbs-sapien" / "categories.json").read_text())
+    assert "folding_knife" not in names.values()  # null: the generator's default split
+    reads_back(overrides, tmp_path / "run")
+
+
+@pytest.mark.parametrize(
+    "value",
+    ["microwave", "/tmp/a dir/x", "1", "a,b", "it's", "x\\y", "ends\\", "null", "True", 3,
+     0.05, None, False, ["folding_knife", "a b", [1.5]], {"distance": [3.0, 3.5]}],
+)
+def test_hydra_value_reads_back_as_the_value(value: object) -> None:
+    parsed = OverridesParser.create().parse_override(f"key={hydra_value(value)}").value()
+    assert parsed == value and type(parsed) is type(value)
 
 
 @pytest.mark.parametrize(
@@ -167,6 +205,9 @@ def test_cli_dataset_mode_writes_what_the_config_reads(
         ([], "either one KIND or --dataset"),
         (["spheres"], "unknown KIND 'spheres'"),
         (["articulated", "=3"], "KEY=VALUE"),
+        (["articulated", "seed=3"], "['seed'] are not options"),
+        (["--dataset", "articulated", "scenes=3"], "['scenes'] are not options"),
+        (["articulated", "noise=[1,"], "cannot read the options"),
     ],
 )
 def test_cli_refuses_bad_arguments(

@@ -6,6 +6,7 @@ import json
 import shutil
 import subprocess
 
+import numpy as np
 import pytest
 
 from tests.helpers import ROOT, load_script
@@ -156,3 +157,17 @@ def test_wrong_data_other_overrides_and_failed_runs_are_named(tmp_path, monkeypa
     text = doc.read_text()
     assert "| 15 | 47.4 | missing | missing |" in text
     assert text.rstrip().endswith("Not finished: abl_s15, baseline")
+
+
+def test_paired_interval_narrows_with_seeds_and_refuses_what_it_cannot_judge():
+    paired_interval = load_script("scale_study").paired_interval
+    gaps = np.array([-1.8, 4.8, 0.3])
+    low, high = paired_interval(gaps, 0.95)
+    wider_low, wider_high = paired_interval(gaps, 0.99)
+    assert wider_low < low < gaps.mean() < high < wider_high
+    many_low, many_high = paired_interval(np.tile(gaps, 4), 0.95)  # same spread, 12 seeds
+    assert many_high - many_low < (high - low) / 2
+    assert paired_interval(gaps[:1], 0.95) is None
+    assert paired_interval(np.array([1.0, np.nan]), 0.95) is None
+    with pytest.raises(ValueError, match=r"confidence must lie in \(0, 1\)"):
+        paired_interval(gaps, 95)

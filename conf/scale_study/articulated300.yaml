@@ -22,6 +22,7 @@ baseline_name: DBSCAN
 # the targets: the full model's mean test AP at least this far above the baseline's, and
 # above the no-consensus row's mean
 margin: 0.20
-# "full above no consensus" holds when this interval of the mean per-seed difference (paired
-# t over the seeds) lies above zero, does not hold when below, and is inconclusive otherwise
+# "full above no consensus" holds when this two-sided interval of the mean per-seed difference
+# (paired t over the seeds) lies above zero (so a one-sided test at (1 + confidence) / 2),
+# does not hold when it lies below, and is inconclusive otherwise
 confidence: 0.95

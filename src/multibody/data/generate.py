@@ -10,24 +10,27 @@ Each KIND lives in its own module exposing ``generate(out: Path, scenes: int, se
 **options) -> None``; :func:`generate` forwards keyword options (a dataset config's extra
 ``generate:`` keys, e.g. ``flow_noise: {...}``) to it and refuses ones it does not take.
 ``KEY=VALUE`` options are those keyword options, in OmegaConf's dotted form
-(``noise.outlier_fraction=0``, ``split_categories.test=[microwave]``). ``--dataset NAME``
-writes what ``python train.py dataset=NAME`` would generate on first use: the
-``datamodule.generate`` block of ``conf/dataset/NAME.yaml``, the options merged into it."""
+(``noise.outlier_fraction=0``, ``camera.distance=[3.0,3.5]``). ``--dataset NAME`` writes what
+``python train.py dataset=NAME`` would generate on first use: the ``datamodule.generate``
+block of ``conf/dataset/NAME.yaml`` with the options set in it, and prints the ``train.py``
+overrides that read the result."""
 
 from __future__ import annotations
 
 import argparse
 import importlib
 import inspect
+import re
+import shlex
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import yaml
 from hydra.errors import MissingConfigException
 from hydra.utils import instantiate
-from omegaconf import OmegaConf, open_dict
+from omegaconf import OmegaConf
 
 from multibody.config import compose_run
 
@@ -75,58 +78,94 @@ def generate(kind: str, out: str | Path, scenes: int, seed: int = 0, **options: 
 def generate_dataset(name: str, out: str | Path, scenes: int | None = None,
                      seed: int | None = None, **options: Any) -> tuple[list[str], bool]:
     """Write what ``python train.py dataset=<name>`` generates on first use into ``out`` (its
-    ``datamodule.generate`` block, ``scenes`` / ``seed`` / ``options`` merged in), through the
-    dataset's own DataModule, so that the data is where and what that config reads. Data
-    already at ``out`` is left as it is, checked as training checks it (a mismatch raises).
+    ``datamodule.generate`` block with ``scenes`` / ``seed`` / ``options`` set in it), through
+    the dataset's own DataModule, so that the data is where and what that config reads. A
+    ``num_points`` option also sets ``dataset.scale.num_points``, as the reader takes exactly
+    as many points as the files hold. Data already at ``out`` is read as it is, not
+    regenerated; training checks only its categories against the config.
 
-    Returns the ``train.py`` overrides that train on it, and whether anything was written.
+    Returns the ``train.py`` overrides that read it (this config was composed from them), and
+    whether anything was written.
     """
     out = Path(out).resolve()
+    base = [f"dataset={name}", f"dataset.datamodule.root={hydra_value(str(out))}"]
     try:
-        cfg = compose_run("train", [f"dataset={name}", f"dataset.datamodule.root={out}"], out)
+        plain = compose_run("train", base, out)
     except MissingConfigException as err:
         raise ValueError(f"no dataset config {name!r} under conf/dataset/ ({err})") from err
-    block = cfg.dataset.datamodule.get("generate")
-    if block is None:
+    if plain.dataset.datamodule.get("generate") is None:
         raise ValueError(f"dataset={name} reads a real dataset (its config has no "
                          f"datamodule.generate block); nothing to generate")
-    given = {"scenes": scenes, "seed": seed, **options}
-    with open_dict(cfg):
-        for key, value in given.items():
-            if value is not None:
-                OmegaConf.update(block, key, value, merge=True)
-    datamodule = instantiate(cfg.dataset.datamodule)
+    given = {**{k: v for k, v in (("scenes", scenes), ("seed", seed)) if v is not None},
+             **options}
+    overrides = [*base, *(f"++dataset.datamodule.generate.{key}={value}"
+                          for key, value in dotted(given).items())]
+    if "num_points" in options:
+        overrides.append(f"dataset.scale.num_points={hydra_value(options['num_points'])}")
+    datamodule = instantiate(compose_run("train", overrides, out).dataset.datamodule)
     present = datamodule.is_present()
     datamodule.prepare_data()
-    overrides = [f"dataset={name}", f"dataset.datamodule.root={out}",
-                 *(f"++dataset.datamodule.generate.{key}={value}"
-                   for key, value in dotted(given).items())]
     return overrides, not present
 
 
 def dotted(options: dict[str, Any], prefix: str = "") -> dict[str, str]:
-    """Nested options -> ``{"noise.outlier_fraction": "0", ...}``, the values as Hydra's
-    override grammar reads them back (lists as YAML flow sequences); ``None`` values left out."""
+    """Nested options -> ``{"noise.outlier_fraction": "0", ...}``, each value written as
+    Hydra's override grammar reads it back (:func:`hydra_value`)."""
     flat: dict[str, str] = {}
     for key, value in options.items():
-        if value is None:
-            continue
-        if isinstance(value, dict):
+        if isinstance(value, dict) and value:
             flat.update(dotted(value, f"{prefix}{key}."))
-        elif isinstance(value, list | tuple):
-            flat[prefix + key] = yaml.safe_dump(list(value), default_flow_style=True).strip()
         else:
-            flat[prefix + key] = str(value)
+            flat[prefix + key] = hydra_value(value)
     return flat
+
+
+#: strings Hydra's override grammar reads back as the same string without quotes
+_BARE = re.compile(r"[A-Za-z_/][\w/.\-]*")
+_KEYWORDS = {"null", "true", "false", "inf", "nan"}
+
+
+def hydra_value(value: Any) -> str:
+    """``value`` as a Hydra override's value: ``null``, numbers and booleans as literals,
+    lists and dicts in the grammar's brackets, strings bare where that reads back the same
+    (a path, a name) and quoted otherwise (spaces, commas, digits, keywords)."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, int | float):
+        return repr(value)
+    if isinstance(value, list | tuple):
+        return "[" + ",".join(hydra_value(item) for item in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ",".join(f"{key}:{hydra_value(item)}" for key, item in value.items()) + "}"
+    text = str(value)
+    if _BARE.fullmatch(text) and text.lower() not in _KEYWORDS:
+        return text
+    # the grammar reads a backslash as an escape only before a quote or the closing quote
+    text = re.sub(r"(\\+)(?='|$)", lambda run: run.group(1) * 2, text)
+    return "'" + text.replace("'", "\\'") + "'"
+
+
+#: names the command line sets itself (KIND, --out, --scenes, --seed), not options
+RESERVED = ("kind", *_POSITIONAL)
 
 
 def parse_options(pairs: list[str]) -> dict[str, Any]:
     """``["noise.outlier_fraction=0", "num_points=256"]`` -> nested keyword options (values
     read as YAML, as OmegaConf reads a dotted list)."""
-    bad = [pair for pair in pairs if "=" not in pair or pair.startswith("=")]
+    bad = [pair for pair in pairs if pair.startswith("=")]
     if bad:
         raise ValueError(f"options must be KEY=VALUE, got {bad}")
-    return OmegaConf.to_container(OmegaConf.from_dotlist(pairs))
+    try:
+        options = OmegaConf.to_container(OmegaConf.from_dotlist(pairs))
+    except yaml.YAMLError as err:
+        raise ValueError(f"cannot read the options {pairs}: {err}") from err
+    reserved = sorted(set(options) & set(RESERVED))
+    if reserved:
+        raise ValueError(f"{reserved} are not options: give KIND (or --dataset), --out, "
+                         f"--scenes and --seed")
+    return cast(dict[str, Any], options)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -152,10 +191,12 @@ def main(argv: list[str] | None = None) -> None:
     if args.dataset is not None:
         overrides, written = generate_dataset(args.dataset, args.out, args.scenes, args.seed,
                                               **options)
-        what = "wrote" if written else "kept the data already at (nothing written)"
-        print(f"dataset={args.dataset}: {what} {Path(args.out).resolve()} "
-              f"({time.perf_counter() - start:.1f}s); train on it with:\n"
-              f"  python train.py {' '.join(overrides)}")
+        out = Path(args.out).resolve()
+        what = (f"wrote {out}" if written else
+                f"kept the data already at {out} (nothing written: it is read as it is, and "
+                f"only its categories are checked against these settings)")
+        print(f"dataset={args.dataset}: {what} ({time.perf_counter() - start:.1f}s); "
+              f"train on it with:\n  python train.py {shlex.join(overrides)}")
         return
     scenes = 100 if args.scenes is None else args.scenes
     out = generate(kinds[0], args.out, scenes, 0 if args.seed is None else args.seed,
