@@ -28,6 +28,7 @@ from scipy import stats
 
 from multibody.report import Run, parse_override, read_run
 from multibody.reproduce.document import machine
+from multibody.reproduce.plots import read_columns
 
 ROOT = Path(__file__).resolve().parents[1]
 SCORES = ("AP", "PQ", "F1", "Pre", "Rec", "mIoU", "RI")
@@ -117,6 +118,29 @@ def paired_interval(gaps: np.ndarray, confidence: float) -> tuple[float, float] 
     return gaps.mean() - half, gaps.mean() + half
 
 
+def paired_verdict(full: np.ndarray, abl: np.ndarray, confidence: float) -> tuple[str, str]:
+    """Whether ``full`` is above ``abl`` (per-seed scores, paired by seed) by the
+    :func:`paired_interval` of their differences: the verdict and the numbers behind it."""
+    gaps = full - abl
+    interval = paired_interval(gaps, confidence)
+    verdict = ("inconclusive" if interval is None or interval[0] <= 0 <= interval[1] else
+               "holds" if interval[0] > 0 else "does not hold")
+    spread = ("one seed" if len(gaps) < 2 else "a score is missing" if interval is None else
+              f"mean {gaps.mean():+.1f}, {confidence * 100:.0f} % interval "
+              f"{interval[0]:+.1f} to {interval[1]:+.1f} (paired t over {len(gaps)} seeds)")
+    return verdict, (f"mean {full.mean():.1f} against {abl.mean():.1f}; ahead for "
+                     f"{(gaps > 0).sum()} of {len(gaps)} seeds; differences "
+                     + ", ".join(f"{g:+.1f}" for g in gaps) + f"; {spread}")
+
+
+def mean_val_ap(run_dir: Path, from_epoch: int) -> float:
+    """A run's validation AP (percent) averaged over its epochs from ``from_epoch`` on, from
+    its CSV log (NaN without one)."""
+    values = [v for epoch, v in read_columns(run_dir, ["val/AP"])["val/AP"]
+              if epoch >= from_epoch]
+    return float(np.mean(values)) * 100 if values else float("nan")
+
+
 def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | None,
              commands: Sequence[str], command_line: str) -> str:
     """The markdown of the finished runs: per-seed AP, the two targets, every run's row."""
@@ -151,23 +175,22 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
     lines.append("")
     if both and baseline:
         full, abl = (np.array([ap[r, s] for s in both]) for r in rows[:2])
-        need, gaps = base + cfg.margin * 100, full - abl
-        interval = paired_interval(gaps, cfg.confidence)
-        verdict = ("inconclusive" if interval is None or interval[0] <= 0 <= interval[1] else
-                   "holds" if interval[0] > 0 else "does not hold")
-        spread = ("one seed" if len(gaps) < 2 else "a score is missing" if interval is None else
-                  f"mean {gaps.mean():+.1f}, {cfg.confidence * 100:.0f} % interval "
-                  f"{interval[0]:+.1f} to {interval[1]:+.1f} (paired t over {len(gaps)} seeds)")
+        need = base + cfg.margin * 100
+        val = {key: mean_val_ap(runs[key].path, cfg.val_from_epoch)
+               for key in runs if key[0] in rows[:2] and key[1] in both}
+        val_full, val_abl = (np.array([val[r, s] for s in both]) for r in rows[:2])
+        verdict, detail = paired_verdict(full, abl, cfg.confidence)
+        _, val_detail = paired_verdict(val_full, val_abl, cfg.confidence)
         lines += [
             "Targets, on the seeds with both runs:", "",
             f"- {names[0]} at least {cfg.margin * 100:.0f} AP above {cfg.baseline_name}: "
             f"**{'holds' if full.mean() >= need else 'does not hold'}** (mean "
             f"{full.mean():.1f} against {need:.1f}; per seed {(full >= need).sum()} of "
             f"{len(full)})",
-            f"- {names[0]} above {names[1]}: "
-            f"**{verdict}** (mean {full.mean():.1f} against {abl.mean():.1f}; ahead for "
-            f"{(gaps > 0).sum()} of {len(full)} seeds; differences "
-            + ", ".join(f"{g:+.1f}" for g in gaps) + f"; {spread})", ""]
+            f"- {names[0]} above {names[1]}: **{verdict}** ({detail})", "",
+            f"Validation AP averaged over the epochs from {cfg.val_from_epoch} on (the "
+            "consensus acts from there; every epoch's network, so no checkpoint selection; "
+            f"a second view, not a target): {val_detail}", ""]
     lines += ["Every run (test split, the checkpoint selected by validation AP):", "",
               "| run | seed | " + " | ".join(SCORES) + " | tested epoch | train min |",
               "|---|---:|" + "---:|" * (len(SCORES) + 2)]

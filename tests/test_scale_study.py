@@ -22,8 +22,13 @@ def fake_data(root, scenes=300):
     (root / "mbs-sapien" / "meta.json").write_text(json.dumps(meta))
 
 
-def fake_run(run_dir, ap, epoch=5, overrides=None):
+def fake_run(run_dir, ap, epoch=5, overrides=None, val=()):
+    """A finished run: metrics.json, and a CSV log of the validation AP per epoch ``val``."""
     run_dir.mkdir(parents=True)
+    log = run_dir / "csv" / "version_0"
+    log.mkdir(parents=True)
+    (log / "metrics.csv").write_text("epoch,val/AP,train/loss_epoch\n" + "".join(
+        f"{e},{v},\n{e},,1.0\n" for e, v in enumerate(val)))
     if overrides is not None:
         (run_dir / ".hydra").mkdir()
         (run_dir / ".hydra" / "overrides.yaml").write_text("".join(f"- {o}\n" for o in overrides))
@@ -122,13 +127,18 @@ def test_the_verdict_follows_the_paired_interval(tmp_path, monkeypatch, full, ab
     fake_data(data)
     fake_run(out / "baseline", 0.231)
     for seed, (f, a) in enumerate(zip(full, abl, strict=True), start=15):
-        fake_run(out / f"full_s{seed}", f)
-        fake_run(out / f"abl_s{seed}", a)
+        # validation: the same until the consensus starts (epoch 2), then 1 AP apart
+        fake_run(out / f"full_s{seed}", f, val=[0.1, 0.2, 0.30, 0.32])
+        fake_run(out / f"abl_s{seed}", a, val=[0.1, 0.2, 0.31, 0.33 + (seed - 16) * 0.01])
     monkeypatch.setattr(script, "machine", lambda: "test machine")
     text = script.main(["--root", str(data), "--out", str(out), "--seeds", "15", "16", "17",
                         "--doc", str(tmp_path / "doc.md")])
     assert f"above no consensus (model=abl_flow_both): **{verdict}**" in text
     assert f"95 % interval {interval} (paired t over 3 seeds)" in text
+    assert ("averaged over the epochs from 2 on (the consensus acts from there; every epoch's "
+            "network, so no checkpoint selection; a second view, not a target): mean 31.0 "
+            "against 32.0; ahead for 0 of 3 seeds; differences -0.5, -1.0, -1.5; mean -1.0, "
+            "95 % interval -2.2 to +0.2 (paired t over 3 seeds)") in text
 
 
 def test_wrong_data_other_overrides_and_failed_runs_are_named(tmp_path, monkeypatch):

@@ -26,3 +26,6 @@ margin: 0.20
 # (paired t over the seeds) lies above zero (so a one-sided test at (1 + confidence) / 2),
 # does not hold when it lies below, and is inconclusive otherwise
 confidence: 0.95
+# the document also compares the validation AP averaged over the epochs from this one on:
+# the epoch the consensus starts (callbacks.consensus_reweighting.warmup_epochs)
+val_from_epoch: 2
