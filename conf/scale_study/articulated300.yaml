@@ -7,9 +7,9 @@ data:
   root: data/articulated_300
   scenes: 300
   seed: 0
-seeds: [15, 16, 17]
+seeds: [15, 16, 17, 18, 19, 20]
 # overrides of every training run; the time cap only guards a hung run (a run takes about
-# 31 min beside its pair on an AMD EPYC 2-core machine)
+# 31-37 min beside its pair on an AMD EPYC 2-core machine)
 train: [extras.num_threads=1, trainer.max_epochs=9, trainer.max_time=00:01:30:00, logger=csv]
 rows:
   full: [experiment=demo]
