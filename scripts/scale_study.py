@@ -26,11 +26,11 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from scipy import stats
 
+from multibody.config import CONF_DIR, PROJECT_ROOT
 from multibody.report import Run, parse_override, read_run
 from multibody.reproduce.document import machine
 from multibody.reproduce.plots import read_columns
 
-ROOT = Path(__file__).resolve().parents[1]
 SCORES = ("AP", "PQ", "F1", "Pre", "Rec", "mIoU", "RI")
 
 
@@ -85,7 +85,7 @@ def run_all(commands: Sequence[Sequence[str]], out: Path) -> list[str]:
     for command in commands:
         log = out / (run_dir_of(command).name + ".log")
         with log.open("w") as handle:
-            procs.append((subprocess.Popen([sys.executable, *command], cwd=ROOT, env=env,
+            procs.append((subprocess.Popen([sys.executable, *command], cwd=PROJECT_ROOT, env=env,
                                            stdout=handle, stderr=subprocess.STDOUT), log))
     return [str(log) for proc, log in procs if proc.wait() != 0]
 
@@ -176,9 +176,8 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
     if both and baseline:
         full, abl = (np.array([ap[r, s] for s in both]) for r in rows[:2])
         need = base + cfg.margin * 100
-        val = {key: mean_val_ap(runs[key].path, cfg.val_from_epoch)
-               for key in runs if key[0] in rows[:2] and key[1] in both}
-        val_full, val_abl = (np.array([val[r, s] for s in both]) for r in rows[:2])
+        val_full, val_abl = (np.array([mean_val_ap(runs[r, s].path, cfg.val_from_epoch)
+                                       for s in both]) for r in rows[:2])
         verdict, detail = paired_verdict(full, abl, cfg.confidence)
         _, val_detail = paired_verdict(val_full, val_abl, cfg.confidence)
         lines += [
@@ -213,7 +212,7 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
 def main(argv: Sequence[str] | None = None) -> str:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--config", default=str(ROOT / "conf/scale_study/articulated300.yaml"))
+    parser.add_argument("--config", default=str(CONF_DIR / "scale_study/articulated300.yaml"))
     parser.add_argument("--root", help="the generated data (default: the config's data.root)")
     parser.add_argument("--out", default="logs/scale_study", help="run directories")
     parser.add_argument("--seeds", type=int, nargs="+", help="default: the config's seeds")
@@ -234,7 +233,7 @@ def main(argv: Sequence[str] | None = None) -> str:
         return "\n".join(commands)
     out.mkdir(parents=True, exist_ok=True)
     if not (root / "mbs-sapien" / "meta.json").is_file():
-        subprocess.run([sys.executable, *plan[0][1]], cwd=ROOT, check=True)
+        subprocess.run([sys.executable, *plan[0][1]], cwd=PROJECT_ROOT, check=True)
     check_scenes(root, cfg.data.scenes)
     failed = []
     for seed in cfg.seeds:

@@ -88,21 +88,22 @@ def generate_dataset(name: str, out: str | Path, scenes: int | None = None,
     whether anything was written.
     """
     out = Path(out).resolve()
-    base = [f"dataset={name}", f"dataset.datamodule.root={hydra_value(str(out))}"]
-    try:
-        plain = compose_run("train", base, out)
-    except MissingConfigException as err:
-        raise ValueError(f"no dataset config {name!r} under conf/dataset/ ({err})") from err
-    if plain.dataset.datamodule.get("generate") is None:
-        raise ValueError(f"dataset={name} reads a real dataset (its config has no "
-                         f"datamodule.generate block); nothing to generate")
     given = {**{k: v for k, v in (("scenes", scenes), ("seed", seed)) if v is not None},
              **options}
-    overrides = [*base, *(f"++dataset.datamodule.generate.{key}={value}"
-                          for key, value in dotted(given).items())]
+    overrides = [f"dataset={name}", f"dataset.datamodule.root={hydra_value(str(out))}",
+                 *(f"++dataset.datamodule.generate.{key}={value}"
+                   for key, value in dotted(given).items())]
     if "num_points" in options:
         overrides.append(f"dataset.scale.num_points={hydra_value(options['num_points'])}")
-    datamodule = instantiate(compose_run("train", overrides, out).dataset.datamodule)
+    try:
+        cfg = compose_run("train", overrides, out)
+    except MissingConfigException as err:
+        raise ValueError(f"no dataset config {name!r} under conf/dataset/ ({err})") from err
+    # the overrides add a block without a kind to a config that has none
+    if "kind" not in (cfg.dataset.datamodule.get("generate") or {}):
+        raise ValueError(f"dataset={name} reads a real dataset (its config has no "
+                         f"datamodule.generate block); nothing to generate")
+    datamodule = instantiate(cfg.dataset.datamodule)
     present = datamodule.is_present()
     datamodule.prepare_data()
     return overrides, not present
