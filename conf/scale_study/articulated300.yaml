@@ -2,11 +2,14 @@
 # (`python scripts/scale_study.py`, docs/results_300.md): the full model and the no-consensus
 # ablation, one seed's pair side by side at one thread each, and DBSCAN on the same cold-start
 # flow. The training runs use the demo's configuration (merge term, split pieces ranked last).
+title: The unsupervised training at 300 scenes
 data:
   kind: articulated
   root: data/articulated_300
   scenes: 300
   seed: 0
+  # generator options (python -m multibody.data.generate KIND ... KEY=VALUE)
+  options: []
 seeds: [15, 16, 17, 18, 19, 20]
 # overrides of every training run; the time cap only guards a hung run (a run takes about
 # 31-37 min beside its pair on an AMD EPYC 2-core machine)

@@ -1,0 +1,13 @@
+# The flow-noise variant of the 300-scene comparison (docs/results_300_outliers25.md):
+# the same objects, cameras and runs, but a quarter of the cold-start flow's points are gross
+# outliers instead of 5 % (FlowNoise.outlier_fraction). It asks whether the consensus
+# reweighting, which down-weights flow that no part motion explains, helps the segmentation
+# once such errors are common (docs/findings.md, session 22). Seeds chosen before any run.
+#   python scripts/scale_study.py --config conf/scale_study/articulated300_outliers25.yaml \
+#       --doc docs/results_300_outliers25.md
+base: articulated300.yaml
+title: The unsupervised training at 300 scenes, with 25 % gross flow outliers
+data:
+  root: data/articulated_300_outliers25
+  options: [noise.outlier_fraction=0.25]
+seeds: [15, 16, 17]
