@@ -3,11 +3,14 @@ model and the no-consensus ablation trained side by side (one thread each), DBSC
 cold-start flow once, and a document of the measured numbers with their commands.
 
     .venv/bin/python scripts/scale_study.py [--config conf/scale_study/articulated300.yaml]
-        [--root DATA_DIR] [--out logs/scale_study] [--seeds 15 16 17] [--doc docs/results_300.md]
-        [--dry-run]
+        [--root DATA_DIR] [--out RUN_DIR] [--seeds 15 16 17] [--doc DOC.md] [--dry-run]
 
-A run whose ``metrics.json`` exists is kept, so an interrupted study resumes; the document
-lists the finished runs only and names the missing ones.
+The config names the data (and the generator options that make it), the runs, where they go
+(``out``) and the document (``doc``); a variant config (``base: articulated300.yaml``) names
+only what it changes, e.g. ``articulated300_outliers25.yaml``, the same study with 25 % gross
+outliers in the cold-start flow. A run whose ``metrics.json`` exists is kept, so an
+interrupted study resumes; the document lists the finished runs only and names the missing
+ones.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from omegaconf import DictConfig, OmegaConf
 from scipy import stats
 
 from multibody.config import CONF_DIR, PROJECT_ROOT
+from multibody.data.generate import dotted, parse_options
 from multibody.report import Run, parse_override, read_run
 from multibody.reproduce.document import machine
 from multibody.reproduce.plots import read_columns
@@ -34,9 +38,17 @@ from multibody.reproduce.plots import read_columns
 SCORES = ("AP", "PQ", "F1", "Pre", "Rec", "mIoU", "RI")
 
 
+def generator_options(cfg: DictConfig) -> list[str]:
+    """The study's generator options, ``KEY=VALUE`` as the generator CLI takes them."""
+    return list(cfg.data.get("options") or [])
+
+
 def data_overrides(cfg: DictConfig, root: Path) -> list[str]:
+    """What makes a run read the study's data, and generate the same if it is missing."""
     return [f"dataset.datamodule.root={root}",
-            f"dataset.datamodule.generate.scenes={cfg.data.scenes}"]
+            f"dataset.datamodule.generate.scenes={cfg.data.scenes}",
+            *(f"++dataset.datamodule.generate.{key}={value}"
+              for key, value in dotted(parse_options(generator_options(cfg))).items())]
 
 
 def train_command(cfg: DictConfig, row: str, seed: int, root: Path, out: Path) -> list[str]:
@@ -53,17 +65,27 @@ def baseline_command(cfg: DictConfig, root: Path, out: Path) -> list[str]:
 def generate_command(cfg: DictConfig, root: Path) -> list[str]:
     return ["-m", "multibody.data.generate", cfg.data.kind, "--out", str(root),
             "--scenes", str(cfg.data.scenes), "--seed", str(cfg.data.seed),
-            *cfg.data.get("options", [])]
+            *generator_options(cfg)]
 
 
-def load_config(path: str | Path) -> DictConfig:
-    """The study's config; one with ``base: FILE`` (beside it) is that file's config with this
-    one's keys merged over it, so a variant study names only what it changes."""
+def load_config(path: str | Path, seen: tuple[Path, ...] = ()) -> tuple[DictConfig, list[Path]]:
+    """The study's config and the files it came from (``path`` first). One with ``base: FILE``
+    (beside it) is that file's config with this one's keys merged over it, so a variant study
+    names only what it changes: its lists replace the base's, its mappings merge key by key
+    (so it cannot remove a row)."""
+    path = Path(path).resolve()
+    if path in seen:
+        raise ValueError(f"{seen[-1]}: its base chain comes back to {path}")
+    if not path.is_file():
+        raise FileNotFoundError(f"{seen[-1]}: its base {path} does not exist" if seen else
+                                f"no scale study config {path}")
     cfg = OmegaConf.load(path)
-    if "base" in cfg:
-        base = load_config(Path(path).parent / cfg.base)
-        cfg = OmegaConf.merge(base, {k: v for k, v in cfg.items() if k != "base"})
-    return cfg
+    if "base" not in cfg:
+        return cfg, [path]
+    base, chain = load_config(path.parent / cfg.base, (*seen, path))
+    merged = OmegaConf.merge(base, cfg)
+    merged.pop("base")
+    return merged, [path, *chain]
 
 
 def shown(command: Sequence[str]) -> str:
@@ -107,26 +129,33 @@ def run_all(commands: Sequence[Sequence[str]], out: Path) -> list[str]:
     return [str(log) for proc, log in procs if proc.wait() != 0]
 
 
-#: written beside the data the study generates: the generator call that made it
+#: written beside the data's meta.json when the study generates it: the generator call
 GENERATED_BY = "scale_study_generator.json"
 
 
 def generator_record(cfg: DictConfig) -> dict:
+    """The generator call of the study's data, options parsed (``=.25`` is ``=0.25``)."""
     return {"kind": cfg.data.kind, "scenes": cfg.data.scenes, "seed": cfg.data.seed,
-            "options": list(cfg.data.get("options", []))}
+            "options": parse_options(generator_options(cfg))}
 
 
 def check_data(root: Path, cfg: DictConfig) -> bool:
     """The data at ``root`` must be the configured number of scenes, which the document states,
-    and, where the study generated it, of the configured generator call (a study of 25 %
-    outliers must not read the 5 % data). Returns whether the generator call is known."""
+    and of the configured generator call where the study generated it (a study of 25 %
+    outliers must not read the 5 % data). Data made elsewhere has no record: it is read when
+    the study asks for the generator's defaults (the document says it is unchecked), refused
+    when it asks for options. Returns whether the generator call is known."""
     meta = root / "mbs-sapien" / "meta.json"
     found = sum(len(ids) for ids in json.loads(meta.read_text()).values())
     if found != cfg.data.scenes:
         raise ValueError(f"{meta}: {found} scenes, the study's config asks for "
                          f"{cfg.data.scenes}; generate them into another --root")
-    record = root / GENERATED_BY
+    record = meta.parent / GENERATED_BY
     if not record.is_file():
+        if generator_options(cfg):
+            raise ValueError(f"{meta.parent}: no {GENERATED_BY}, so not known to be of the "
+                             f"generator options {generator_options(cfg)} that the study asks "
+                             "for; point --root at an empty folder to generate it")
         return False
     made = json.loads(record.read_text())
     if made != generator_record(cfg):
@@ -178,7 +207,7 @@ def mean_val_ap(run_dir: Path, from_epoch: int) -> float:
 
 
 def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | None,
-             commands: Sequence[str], command_line: str, config_path: str,
+             commands: Sequence[str], command_line: str, configs: Sequence[Path],
              generator_known: bool) -> str:
     """The markdown of the finished runs: per-seed AP, the two targets, every run's row."""
     rows, seeds = list(cfg.rows), list(cfg.seeds)
@@ -187,11 +216,12 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
         f"# {cfg.title}", "",
         f"Generated by `{command_line}` on {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC "
         "from the runs' `metrics.json` (do not edit by hand: rerun it; finished runs are "
-        f"kept). Configuration: `{config_path}`.", "",
+        f"kept). Configuration: `{shown_path(configs[0])}`"
+        + "".join(f", merged over `{shown_path(c)}`" for c in configs[1:]) + ".", "",
         f"- Machine: {machine()}",
         f"- Data: `{cfg.data.kind}`, {cfg.data.scenes} scenes (seed {cfg.data.seed}), split by "
         "object category as SAPIEN's; test AP on the unseen test categories",
-        "- Generator options: " + (", ".join(f"`{o}`" for o in cfg.data.get("options", []))
+        "- Generator options: " + (", ".join(f"`{o}`" for o in generator_options(cfg))
                                    or "the defaults")
         + ("" if generator_known else
            f" (not checked: the data was there before the study, without its {GENERATED_BY})"),
@@ -255,15 +285,15 @@ def main(argv: Sequence[str] | None = None) -> str:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--config", default=str(CONF_DIR / "scale_study/articulated300.yaml"))
     parser.add_argument("--root", help="the generated data (default: the config's data.root)")
-    parser.add_argument("--out", default="logs/scale_study", help="run directories")
+    parser.add_argument("--out", help="run directories (default: the config's out)")
     parser.add_argument("--seeds", type=int, nargs="+", help="default: the config's seeds")
-    parser.add_argument("--doc", default="docs/results_300.md", help="document to write")
+    parser.add_argument("--doc", help="document to write (default: the config's doc)")
     parser.add_argument("--dry-run", action="store_true", help="print the commands only")
     args = parser.parse_args(argv)
-    cfg = load_config(args.config)
+    cfg, configs = load_config(args.config)
     if args.seeds:
         cfg.seeds = args.seeds
-    root, out = Path(args.root or cfg.data.root).resolve(), Path(args.out).resolve()
+    root, out = Path(args.root or cfg.data.root).resolve(), Path(args.out or cfg.out).resolve()
     plan = [(("generate",), generate_command(cfg, root))]
     plan += [((row, seed), train_command(cfg, row, seed, root, out))
              for seed in cfg.seeds for row in cfg.rows]
@@ -275,7 +305,7 @@ def main(argv: Sequence[str] | None = None) -> str:
     out.mkdir(parents=True, exist_ok=True)
     if not (root / "mbs-sapien" / "meta.json").is_file():
         subprocess.run([sys.executable, *plan[0][1]], cwd=PROJECT_ROOT, check=True)
-        (root / GENERATED_BY).write_text(json.dumps(generator_record(cfg)) + "\n")
+        (root / "mbs-sapien" / GENERATED_BY).write_text(json.dumps(generator_record(cfg)) + "\n")
     known = check_data(root, cfg)
     failed = []
     for seed in cfg.seeds:
@@ -287,9 +317,10 @@ def main(argv: Sequence[str] | None = None) -> str:
     command_line = "python scripts/scale_study.py " + " ".join(
         shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     text = document(cfg, runs, finished(plan[-1][1]), commands, command_line.strip(),
-                    shown_path(args.config), known)
-    Path(args.doc).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.doc).write_text(text)
+                    configs, known)
+    doc = Path(args.doc or cfg.doc)
+    doc.parent.mkdir(parents=True, exist_ok=True)
+    doc.write_text(text)
     print(text)
     if failed:
         raise RuntimeError(f"runs failed (the document lists the others), see {', '.join(failed)}")

@@ -3,6 +3,9 @@
 # ablation, one seed's pair side by side at one thread each, and DBSCAN on the same cold-start
 # flow. The training runs use the demo's configuration (merge term, split pieces ranked last).
 title: The unsupervised training at 300 scenes
+# where the runs go and the document is written (--out, --doc), relative to the working dir
+out: logs/scale_study
+doc: docs/results_300.md
 data:
   kind: articulated
   root: data/articulated_300

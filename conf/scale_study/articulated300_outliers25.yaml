@@ -3,10 +3,11 @@
 # outliers instead of 5 % (FlowNoise.outlier_fraction). It asks whether the consensus
 # reweighting, which down-weights flow that no part motion explains, helps the segmentation
 # once such errors are common (docs/findings.md, session 22). Seeds chosen before any run.
-#   python scripts/scale_study.py --config conf/scale_study/articulated300_outliers25.yaml \
-#       --doc docs/results_300_outliers25.md
+#   python scripts/scale_study.py --config conf/scale_study/articulated300_outliers25.yaml
 base: articulated300.yaml
 title: The unsupervised training at 300 scenes, with 25 % gross flow outliers
+out: logs/scale_study_outliers25
+doc: docs/results_300_outliers25.md
 data:
   root: data/articulated_300_outliers25
   options: [noise.outlier_fraction=0.25]
