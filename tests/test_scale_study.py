@@ -196,7 +196,8 @@ def test_a_variant_study_changes_only_what_it_names(tmp_path, monkeypatch):
     own = script.OmegaConf.load(config)
     own.pop("base")
     assert variant == script.OmegaConf.merge(script.OmegaConf.load(base_path), own)
-    assert variant.data.options == ["noise.outlier_fraction=0.25"] and variant.seeds == [15, 16, 17]
+    assert variant.data.options == ["noise.outlier_fraction=0.25"]
+    assert variant.seeds == [15, 16, 17, 18]
     assert "base" not in variant and variant.data.root != "data/articulated_300"
     data, out, doc = tmp_path / "data", tmp_path / "runs", tmp_path / "doc.md"
     commands = script.main(["--config", str(config), "--root", str(data), "--out", str(out),
