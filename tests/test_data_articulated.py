@@ -274,3 +274,57 @@ def test_joints_reject_bad_kinds_and_limits_and_move_as_documented():
     )
     slide = art.Joint(0, "prismatic", (0, 2, 0), (0.0, 1.0))
     np.testing.assert_allclose(slide.transform(0.5)[:3, 3], [0, 0.5, 0])
+
+
+def test_boundary_bleed_moves_one_side_of_each_boundary_with_the_other_part():
+    points = np.zeros((40, 3))
+    points[:20, 0] = np.linspace(0.0, 1.0, 20)  # part 1
+    points[20:, 0] = np.linspace(1.05, 2.05, 20)  # part 2, 0.05 beyond part 1's end
+    labels = np.repeat([1, 2], 20)
+    near_2, near_1 = (labels == 1) & (points[:, 0] > 0.85), (labels == 2) & (points[:, 0] < 1.2)
+    directions = set()
+    for seed in range(8):
+        moving = art.bleed_labels(points, labels, 0.2, np.random.default_rng(seed))
+        changed = moving != labels
+        assert changed[near_2].all() != changed[near_1].all()  # one side only, all of its band
+        assert not changed[~(near_1 | near_2)].any()
+        assert set(moving[changed]) <= {3 - label for label in labels[changed]}
+        directions.add(bool(changed[near_2].all()))
+    assert directions == {True, False}  # the giver is drawn, not fixed
+    far_apart = art.bleed_labels(points, labels, 0.01, np.random.default_rng(0))
+    np.testing.assert_array_equal(far_apart, labels)
+
+
+def rigid_fit(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """R (3, 3), t (3,) with target = source @ R.T + t, by Kabsch (source, target: (N, 3))."""
+    cs, ct = source.mean(0), target.mean(0)
+    u, _, vt = np.linalg.svd((source - cs).T @ (target - ct))
+    d = np.sign(np.linalg.det(vt.T @ u.T))
+    rot = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    return rot, ct - rot @ cs
+
+
+def test_bled_flow_is_another_parts_rigid_motion_near_a_boundary(tmp_path):
+    exact = dict(control_points=1, smooth_sigma=0.0, smooth_relative=0.0, jitter_sigma=0.0,
+                 outlier_fraction=0.0)
+    radius = 0.08
+    art.generate(tmp_path, 4, SEED, noise={**exact, "bleed_radius": radius})
+    ds = SapienDataset(tmp_path, split="train")
+    wrong_fraction = []
+    for i in range(len(ds)):
+        item, est = ds.load_pair(i), ds.load_precomputed_flow(i)
+        wrong = np.linalg.norm(est - item["flow"], axis=1) > 1e-5
+        wrong_fraction.append(wrong.mean())
+        # every wrong point lies within the radius of a point of another part ...
+        pc, segm = item["pc1"].astype(np.float64), item["segm1"]
+        dist = np.linalg.norm(pc[:, None] - pc[None], axis=-1)
+        other = segm[:, None] != segm[None]
+        assert (np.where(other, dist, np.inf).min(1)[wrong] < radius).all()
+        # ... and moves exactly as one of those parts moves (their rigid fit from the GT flow)
+        motions = {q: rigid_fit(pc[segm == q], pc[segm == q] + item["flow"][segm == q])
+                   for q in np.unique(segm)}
+        for p in np.flatnonzero(wrong):
+            donors = np.unique(segm[other[p] & (dist[p] < radius)])
+            moved = [motions[q][0] @ pc[p] + motions[q][1] - pc[p] for q in donors]
+            assert np.linalg.norm(np.array(moved) - est[p], axis=1).min() < 1e-4
+    assert 0.0 < np.mean(wrong_fraction) < 0.5

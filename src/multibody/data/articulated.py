@@ -63,6 +63,7 @@ __all__ = [
     "build_object",
     "forward_kinematics",
     "generate",
+    "bleed_labels",
     "noisy_flow",
     "normalise",
     "render",
@@ -130,6 +131,11 @@ class FlowNoise:
     Gaussian weights of ``bandwidth``; their scale is ``smooth_sigma`` plus ``smooth_relative``
     times the RMS ground-truth flow of the pair (large motions are estimated worse). Plus
     per-point Gaussian jitter and a fraction of gross outliers.
+
+    ``bleed_radius`` > 0 adds the error that smooth flow estimators make at part boundaries:
+    for each pair of parts that come within that distance, one of the two (drawn at random)
+    takes the other's rigid motion on its points within the distance (:func:`bleed_labels`),
+    a coherent wrongly moving region rather than isolated outliers. Off (0) by default.
     """
 
     control_points: int = 8
@@ -139,6 +145,7 @@ class FlowNoise:
     jitter_sigma: float = 0.005
     outlier_fraction: float = 0.05
     outlier_sigma: float = 0.15
+    bleed_radius: float = 0.0
 
 
 DEFAULT_CAMERA = CameraRig()
@@ -691,6 +698,27 @@ def noisy_flow(
     return flow + outliers[:, None] * rng.normal(0.0, noise.outlier_sigma, (n, 3))
 
 
+def bleed_labels(
+    points: np.ndarray, labels: np.ndarray, radius: float, rng: np.random.Generator
+) -> np.ndarray:
+    """The part (N,) whose motion a boundary-bleeding flow estimator gives each point.
+
+    points: (N, 3); labels: (N,) parts. For every unordered pair of parts one is drawn as the
+    giver; the receiver's points within ``radius`` of a giver's point take the label of the
+    nearest such giver. One giver per pair keeps each bled region rigid and one-sided.
+    """
+    parts, index = np.unique(labels, return_inverse=True)
+    sq_dist = ((points[:, None, :] - points[None]) ** 2).sum(-1)  # (N, N)
+    to_part = np.full((len(points), len(parts)), np.inf)  # (N, P) distance to each part
+    np.minimum.at(to_part.T, index, np.sqrt(sq_dist))
+    upper = np.triu(rng.random((len(parts), len(parts))) < 0.5, 1)
+    gives = upper | np.tril(~upper.T, -1)  # gives[q, r]: part q gives to part r
+    candidate = gives[:, index].T & (to_part < radius)  # (N, P)
+    bled = candidate.any(1)
+    nearest = np.where(candidate, to_part, np.inf).argmin(1)
+    return np.where(bled, parts[nearest], labels)
+
+
 # ----------------------------------------------------------------------------- writing
 
 
@@ -735,15 +763,14 @@ def write_rigid_scene(
     cams = sample_cameras(len(poses), camera, rng)
     pc, segm = render(PartSampler(meshes), poses, cams, num_points, min_points_per_part, rng)
     path = write_scene(folder, scene_id, pc, segm, cams, poses)
-    flows = [
-        noisy_flow(
-            pc[a],
-            part_flow(pc[a].astype(np.float64), segm[a], cams[a], cams[b], poses[a], poses[b]),
-            noise,
-            rng,
-        )
-        for a, b in DEFAULT_VIEW_SEL
-    ]
+    flows = []
+    for a, b in DEFAULT_VIEW_SEL:
+        # bleeding draws only when on, so the default data's random streams are unchanged
+        moving = segm[a]
+        if noise.bleed_radius > 0:
+            moving = bleed_labels(pc[a], segm[a], noise.bleed_radius, rng)
+        gt = part_flow(pc[a].astype(np.float64), moving, cams[a], cams[b], poses[a], poses[b])
+        flows.append(noisy_flow(pc[a], gt, noise, rng))
     write_scene_flows(folder, flow_method, f"{scene_id:06d}", np.stack(flows))
     return path
 
