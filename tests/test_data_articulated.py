@@ -291,6 +291,10 @@ def test_boundary_bleed_moves_one_side_of_each_boundary_with_the_other_part():
         assert set(moving[changed]) <= {3 - label for label in labels[changed]}
         directions.add(bool(changed[near_2].all()))
     assert directions == {True, False}  # the giver is drawn, not fixed
+    with pytest.raises(ValueError, match="bleed_radius must be >= 0"):
+        art.FlowNoise(bleed_radius=-0.1)
+    with pytest.raises(ValueError, match=r"outlier_fraction must be in \[0, 1\]"):
+        art.FlowNoise(outlier_fraction=1.5)
     far_apart = art.bleed_labels(points, labels, 0.01, np.random.default_rng(0))
     np.testing.assert_array_equal(far_apart, labels)
 

@@ -147,6 +147,12 @@ class FlowNoise:
     outlier_sigma: float = 0.15
     bleed_radius: float = 0.0
 
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.outlier_fraction <= 1.0:
+            raise ValueError(f"noise.outlier_fraction must be in [0, 1], got {self.outlier_fraction}")
+        if not self.bleed_radius >= 0.0:  # also refuses NaN
+            raise ValueError(f"noise.bleed_radius must be >= 0 (0: off), got {self.bleed_radius}")
+
 
 DEFAULT_CAMERA = CameraRig()
 DEFAULT_NOISE = FlowNoise()
