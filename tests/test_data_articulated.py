@@ -299,6 +299,26 @@ def test_boundary_bleed_moves_one_side_of_each_boundary_with_the_other_part():
     np.testing.assert_array_equal(far_apart, labels)
 
 
+def test_boundary_bleed_draws_each_pair_and_takes_the_nearest_giver():
+    # A on [0, 1], a short B just after it, C after B: B touches both, A and C do not touch
+    x = np.concatenate([np.linspace(0.0, 1.0, 20), [1.06, 1.12, 1.18, 1.24],
+                        np.linspace(1.31, 2.3, 20)])
+    points = np.stack([x, np.zeros_like(x), np.zeros_like(x)], 1)
+    labels = np.repeat([1, 2, 3], [20, 4, 20])
+    b = labels == 2
+    seen = set()
+    for seed in range(16):
+        moving = art.bleed_labels(points, labels, 0.3, np.random.default_rng(seed))
+        from_a, from_c = (moving[b] == 1).any(), (moving[b] == 3).any()
+        seen.add((bool(from_a), bool(from_c)))
+        if from_a and from_c:  # both give to B: each B point moves with the nearer one
+            np.testing.assert_array_equal(moving[b], [1, 1, 3, 3])
+        # A-B and B-C each bleed one way only
+        assert from_a != (moving[labels == 1] == 2).any()
+        assert from_c != (moving[labels == 3] == 2).any()
+    assert seen == {(False, False), (False, True), (True, False), (True, True)}  # independent
+
+
 def rigid_fit(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """R (3, 3), t (3,) with target = source @ R.T + t, by Kabsch (source, target: (N, 3))."""
     cs, ct = source.mean(0), target.mean(0)

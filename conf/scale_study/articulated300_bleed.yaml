@@ -1,12 +1,13 @@
 # The boundary-bleed variant of the 300-scene comparison (docs/results_300_bleed.md): the same
-# objects, cameras, runs and default flow errors, plus the error that smooth scene-flow
-# estimators make at part boundaries: within 0.1 (a tenth of the object's size) of another
-# part, one side of each boundary moves with the other part (FlowNoise.bleed_radius; about a
-# fifth of the points). Session 22's gross outliers are isolated, so any per-point weight finds
-# them; a bled region moves rigidly and pulls the segmentation across the boundary, the error
-# the consensus reweighting (flow that the slot's predicted motion does not explain) is built
-# for (docs/findings.md, session 23). The radius and the seeds, those of session 22, were
-# chosen before any run.
+# objects, cameras, point samples, runs and flow-error settings (the errors' draws differ, as
+# the bleed draws first), plus the error that smooth scene-flow estimators make at part
+# boundaries: within 0.1 (a tenth of the object's size) of another part, one side of each
+# boundary moves with the other part (FlowNoise.bleed_radius; about a fifth of the points).
+# Session 22's gross outliers are isolated, so any per-point weight finds them; a bled region
+# moves rigidly and pulls the segmentation across the boundary, the error the consensus
+# reweighting (flow that the slot's predicted motion does not explain) is built for
+# (docs/findings.md, session 23). The radius and the seeds, those of session 22, were chosen
+# before any run.
 #   python scripts/scale_study.py --config conf/scale_study/articulated300_bleed.yaml
 base: articulated300.yaml
 title: The unsupervised training at 300 scenes, with flow that bleeds across part boundaries

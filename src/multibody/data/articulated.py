@@ -60,10 +60,10 @@ __all__ = [
     "FlowNoise",
     "Joint",
     "RigidSceneWriter",
+    "bleed_labels",
     "build_object",
     "forward_kinematics",
     "generate",
-    "bleed_labels",
     "noisy_flow",
     "normalise",
     "render",
@@ -134,8 +134,9 @@ class FlowNoise:
 
     ``bleed_radius`` > 0 adds the error that smooth flow estimators make at part boundaries:
     for each pair of parts that come within that distance, one of the two (drawn at random)
-    takes the other's rigid motion on its points within the distance (:func:`bleed_labels`),
-    a coherent wrongly moving region rather than isolated outliers. Off (0) by default.
+    takes the other's rigid motion on its points within the distance (:func:`bleed_labels`,
+    drawn afresh for each frame pair), a coherent wrongly moving region rather than isolated
+    outliers. Off (0) by default.
     """
 
     control_points: int = 8
