@@ -20,14 +20,29 @@ def script():
     return load_script("bleed_diagnostic")
 
 
-def test_a_point_is_kept_when_it_has_the_mode_slot_of_its_parts_clean_points(script):
-    slots = np.array([0, 0, 0, 1, 1, 1, 1, 2])
-    parts = np.array([1, 1, 1, 1, 2, 2, 2, 3])
-    bled = np.array([False, False, True, True, False, False, True, True])
-    kept = script.kept_with_part(slots, parts, bled)
-    # part 1's clean points say slot 0: its bled point 3 (slot 1) is not kept, point 2 is;
-    # part 3 bled entirely, so it has no slot to keep
-    np.testing.assert_array_equal(kept, [True, True, True, False, True, True, True, False])
+def test_bled_points_are_kept_pulled_or_merged_by_their_parts_slots(script):
+    slots = np.array([0, 0, 0, 1, 1, 1, 1, 2, 2, 5, 2])
+    parts = np.array([1, 1, 1, 1, 2, 2, 2, 3, 3, 3, 4])
+    donors = np.array([2, 2, 2, 2, 1, 1, 1, 4, 4, 4, 3])
+    bled = np.array([0, 0, 1, 1, 0, 0, 1, 0, 1, 1, 1], dtype=bool)
+    outcome = [script.OUTCOMES[k] for k in script.bled_outcomes(slots, parts, donors, bled)]
+    # part 1's clean points say slot 0, part 2's slot 1: point 2 is kept, 3 and 6 take the
+    # donor's slot; part 3 (slot 2) bled from part 4, which has no clean point: not known
+    assert [outcome[i] for i in (2, 3, 6, 8, 9, 10)] == [
+        "kept", "pulled", "kept", "other", "other", "other"]
+    merged = script.bled_outcomes(np.zeros(11, dtype=np.int64), parts, donors, bled)
+    assert {script.OUTCOMES[k] for k in merged[bled & (parts <= 2)]} == {"merged"}
+
+
+def test_the_donor_is_the_part_whose_motion_explains_the_flow(script):
+    rng = np.random.default_rng(0)
+    points = rng.normal(size=(30, 3))
+    parts = np.repeat([1, 2, 3], 10)
+    shifts = np.array([[0.0, 0, 0], [0.3, 0, 0], [0, 0, -0.4]])
+    gt_flow = shifts[parts - 1]
+    flow = gt_flow.copy()
+    flow[0] = shifts[2]  # point 0 of part 1 moves with part 3
+    np.testing.assert_array_equal(script.donor_parts(points, flow, gt_flow, parts)[0], 3)
 
 
 def test_the_script_reads_a_run_and_its_bleed_only_reference(script, tiny_run, tmp_path, capsys):
@@ -43,9 +58,10 @@ def test_the_script_reads_a_run_and_its_bleed_only_reference(script, tiny_run, t
     OmegaConf.save(cfg, run / ".hydra" / "config.yaml")
     reference = generate("articulated", tmp_path / "ref", scenes=8, seed=0, **EXACT_BLEED)
     script.main([str(run), "--reference", str(reference), "--split", "test"])
-    words = capsys.readouterr().out.split()
-    bled = float(words[words.index("bled;") - 4])
-    assert 0.0 < bled < 0.6
+    words = capsys.readouterr().out.replace(",", "").replace(";", "").split()
+    bled = float(words[words.index("bled") - 4])
+    shares = [float(words[words.index(name) + 1]) for name in script.OUTCOMES]
+    assert 0.0 < bled < 0.6 and abs(sum(shares) - 1.0) < 1e-3
     other = generate("articulated", tmp_path / "other", scenes=8, seed=1, **EXACT_BLEED)
     with pytest.raises(ValueError, match="other points than the run's data"):
         script.main([str(run), "--reference", str(other), "--split", "test"])
