@@ -17,8 +17,8 @@ most common argmax slot of its points that did not bleed. A bled point is
 - ``merged``: its part and the donor share one slot (no segmentation of the boundary at all);
 - ``other``: any other slot, or a part without clean points.
 
-The script prints these fractions over the bled points, and how often the other points have
-their part's slot.
+The script prints the bled points' share and mean flow error, these fractions over them, and
+how often the other points have their part's slot.
 """
 
 from __future__ import annotations
@@ -64,11 +64,9 @@ def donor_parts(points: np.ndarray, flow: np.ndarray, gt_flow: np.ndarray,
     return labels[residual.argmin(1)]
 
 
-def bled_outcomes(slots: np.ndarray, parts: np.ndarray, donors: np.ndarray,
-                  bled: np.ndarray) -> np.ndarray:
-    """(N,) index into :data:`OUTCOMES` of each point (meaningful where ``bled``)."""
-    slot_of = part_slots(slots, parts, bled)
-    own, donor = slots_of(slot_of, parts), slots_of(slot_of, donors)
+def bled_outcomes(slots: np.ndarray, own: np.ndarray, donor: np.ndarray) -> np.ndarray:
+    """(N,) index into :data:`OUTCOMES` of each point, from its argmax slot, its part's slot and
+    its donor's slot (all (N,), -1: none; meaningful where the point bled)."""
     outcome = np.full(len(slots), OUTCOMES.index("other"))
     known = (own >= 0) & (donor >= 0)
     outcome[known & (own == donor)] = OUTCOMES.index("merged")
@@ -94,7 +92,7 @@ def main(argv: list[str] | None = None) -> None:
                               flow_method=dataset.flow_method, num_points=dataset.num_points,
                               view_pairs=dataset.view_pairs)  # fmt: skip
     subset = Subset(dataset, range(min(args.max_pairs, len(dataset))))
-    outcomes, kept_rest = [], []
+    outcomes, errors, kept_rest = [], [], []
     with torch.no_grad():
         for batch in DataLoader(subset, batch_size=8):
             slots = net(batch["pc1"], batch["pc2"])["masks1"].argmax(-1).numpy()
@@ -105,15 +103,19 @@ def main(argv: list[str] | None = None) -> None:
                                      "holds other points than the run's data; generate the "
                                      "reference with the run's seed and scenes")
                 flow, parts = reference.load_precomputed_flow(index), item["segm1"]
-                bled = np.linalg.norm(flow - item["flow"], axis=1) > 1e-5
-                donors = donor_parts(item["pc1"], flow, item["flow"], parts)
-                outcomes.append(bled_outcomes(slots[row], parts, donors, bled)[bled])
-                own = slots_of(part_slots(slots[row], parts, bled), parts)
+                error = np.linalg.norm(flow - item["flow"], axis=1)
+                bled = error > 1e-5
+                slot_of = part_slots(slots[row], parts, bled)
+                own = slots_of(slot_of, parts)
+                donor = slots_of(slot_of, donor_parts(item["pc1"], flow, item["flow"], parts))
+                outcomes.append(bled_outcomes(slots[row], own, donor)[bled])
+                errors.append(error[bled])
                 kept_rest.append((slots[row] == own)[~bled])
     outcome, rest = np.concatenate(outcomes), np.concatenate(kept_rest)
     shares = ", ".join(f"{name} {np.mean(outcome == k):.3f}" for k, name in enumerate(OUTCOMES))
     print(f"{args.run_dir} {args.split} ({len(subset)} pairs, {args.which} checkpoint): "
-          f"{len(outcome) / (len(outcome) + len(rest)):.3f} of the points bled; of those: "
+          f"{len(outcome) / (len(outcome) + len(rest)):.3f} of the points bled (flow error "
+          f"{np.concatenate(errors).mean():.3f} on average); of those: "
           f"{shares}; the other points with their part's slot: {rest.mean():.3f}")
 
 

@@ -25,12 +25,18 @@ def test_bled_points_are_kept_pulled_or_merged_by_their_parts_slots(script):
     parts = np.array([1, 1, 1, 1, 2, 2, 2, 3, 3, 3, 4])
     donors = np.array([2, 2, 2, 2, 1, 1, 1, 4, 4, 4, 3])
     bled = np.array([0, 0, 1, 1, 0, 0, 1, 0, 1, 1, 1], dtype=bool)
-    outcome = [script.OUTCOMES[k] for k in script.bled_outcomes(slots, parts, donors, bled)]
+
+    def outcomes(slots):
+        slot_of = script.part_slots(slots, parts, bled)
+        own, donor = script.slots_of(slot_of, parts), script.slots_of(slot_of, donors)
+        return script.bled_outcomes(slots, own, donor)
+
+    outcome = [script.OUTCOMES[k] for k in outcomes(slots)]
     # part 1's clean points say slot 0, part 2's slot 1: point 2 is kept, 3 and 6 take the
     # donor's slot; part 3 (slot 2) bled from part 4, which has no clean point: not known
     assert [outcome[i] for i in (2, 3, 6, 8, 9, 10)] == [
         "kept", "pulled", "kept", "other", "other", "other"]
-    merged = script.bled_outcomes(np.zeros(11, dtype=np.int64), parts, donors, bled)
+    merged = outcomes(np.zeros(11, dtype=np.int64))
     assert {script.OUTCOMES[k] for k in merged[bled & (parts <= 2)]} == {"merged"}
 
 

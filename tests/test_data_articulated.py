@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 import trimesh
 from omegaconf import OmegaConf
 from scipy.spatial.distance import pdist
@@ -17,6 +18,8 @@ from multibody.data.common import DataFormatError
 from multibody.data.flow_preds import DEFAULT_VIEW_SEL
 from multibody.data.meshes import PartSampler, transform_points
 from multibody.data.sapien import SapienDataModule, SapienDataset
+from multibody.geometry.kabsch import weighted_kabsch
+from multibody.geometry.rotations import apply_rigid
 
 SCENES, SEED = 14, 3
 
@@ -319,15 +322,6 @@ def test_boundary_bleed_draws_each_pair_and_takes_the_nearest_giver():
     assert seen == {(False, False), (False, True), (True, False), (True, True)}  # independent
 
 
-def rigid_fit(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """R (3, 3), t (3,) with target = source @ R.T + t, by Kabsch (source, target: (N, 3))."""
-    cs, ct = source.mean(0), target.mean(0)
-    u, _, vt = np.linalg.svd((source - cs).T @ (target - ct))
-    d = np.sign(np.linalg.det(vt.T @ u.T))
-    rot = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
-    return rot, ct - rot @ cs
-
-
 def test_bled_flow_is_another_parts_rigid_motion_near_a_boundary(tmp_path):
     exact = dict(control_points=1, smooth_sigma=0.0, smooth_relative=0.0, jitter_sigma=0.0,
                  outlier_fraction=0.0)
@@ -344,11 +338,14 @@ def test_bled_flow_is_another_parts_rigid_motion_near_a_boundary(tmp_path):
         dist = np.linalg.norm(pc[:, None] - pc[None], axis=-1)
         other = segm[:, None] != segm[None]
         assert (np.where(other, dist, np.inf).min(1)[wrong] < radius).all()
-        # ... and moves exactly as one of those parts moves (their rigid fit from the GT flow)
-        motions = {q: rigid_fit(pc[segm == q], pc[segm == q] + item["flow"][segm == q])
-                   for q in np.unique(segm)}
+        # ... and moves exactly as one of those parts moves (their Kabsch fit of the GT flow)
+        labels = np.unique(segm)
+        src = torch.as_tensor(pc)[None]
+        rot, trans = weighted_kabsch(src, src + torch.as_tensor(item["flow"], dtype=torch.float64),
+                                     torch.as_tensor(segm[None, None] == labels[None, :, None],
+                                                     dtype=torch.float64))  # fmt: skip
+        moved = (apply_rigid(src, rot, trans)[0] - src).numpy()  # (P, N, 3)
         for p in np.flatnonzero(wrong):
-            donors = np.unique(segm[other[p] & (dist[p] < radius)])
-            moved = [motions[q][0] @ pc[p] + motions[q][1] - pc[p] for q in donors]
-            assert np.linalg.norm(np.array(moved) - est[p], axis=1).min() < 1e-4
+            donors = np.searchsorted(labels, np.unique(segm[other[p] & (dist[p] < radius)]))
+            assert np.linalg.norm(moved[donors, p] - est[p], axis=1).min() < 1e-4
     assert 0.0 < np.mean(wrong_fraction) < 0.5
