@@ -3,8 +3,10 @@ ends with the metrics and weights of an uninterrupted run; checkpoint writes are
 
 The runs are real ``train.py`` processes on a tiny network (``TINY_NET``) and 8 generated
 scenes of 128 points: 8 training steps per epoch, 3 epochs, a recovery checkpoint every 3 steps.
-The killed run SIGKILLs itself in the backward pass of step 14 (epoch 1, batch 6 of 8), two
-steps after its last checkpoint, so the resumed run must redo work, not just continue.
+A killed run SIGKILLs itself in the backward pass of a step after its last checkpoint, so the
+resumed run must redo work, not just continue: step 14 (epoch 1, in the consensus warm-up) and
+step 22 (epoch 2, where the consensus reweighting acts: Lightning gives a run resumed mid-epoch
+no ``on_train_epoch_start``, so the callback must switch itself on at train start).
 """
 
 from __future__ import annotations
@@ -27,7 +29,6 @@ from multibody.fileio import atomic_save
 from multibody.training.checkpoint_io import AtomicCheckpointIO
 from tests.helpers import ROOT, TINY_NET
 
-KILL_STEP = 14
 EVERY = 3
 STEPS_PER_EPOCH = 8
 RUN = (
@@ -87,32 +88,41 @@ def data(tmp_path_factory) -> Path:
     return generate("articulated", root, scenes=8, seed=0, num_points=128)
 
 
+@pytest.fixture(scope="module")
+def plain(data, tmp_path_factory) -> Path:
+    """An uninterrupted run, which every resumed run must reproduce."""
+    out = tmp_path_factory.mktemp("resume_runs") / "plain"
+    run = train(data, out)
+    assert run.returncode == 0, run.stderr[-3000:]
+    return out
+
+
+# (step killed in, the last checkpoint's epoch and its batches done in that epoch)
+@pytest.mark.parametrize("kill_step, epoch, batches_done", [(14, 1, 4), (22, 2, 5)])
 def test_killed_run_resumed_from_its_last_checkpoint_matches_an_uninterrupted_run(
-    data, tmp_path
+    data, plain, tmp_path, kill_step, epoch, batches_done
 ):
     start = time.perf_counter()
-    plain = train(data, tmp_path / "plain")
-    assert plain.returncode == 0, plain.stderr[-3000:]
-
     killed_out = tmp_path / "killed"
-    killer = f"+callbacks.killer={{_target_:{__name__}.KillAtStep,step:{KILL_STEP}}}"
+    killer = f"+callbacks.killer={{_target_:{__name__}.KillAtStep,step:{kill_step}}}"
     killed = train(data, killed_out, killer)
     assert killed.returncode == -signal.SIGKILL, killed.stderr[-3000:]
     assert not (killed_out / "metrics.json").exists()
     last = torch.load(killed_out / "checkpoints" / "last.ckpt", weights_only=True)
-    # the kill lost the two steps after the last recovery checkpoint, mid-epoch 1
-    assert last["global_step"] == KILL_STEP - KILL_STEP % EVERY == 12
-    assert last["epoch"] == 12 // STEPS_PER_EPOCH == 1
+    # the kill lost the steps after the last recovery checkpoint, mid-epoch
+    assert last["global_step"] == kill_step - kill_step % EVERY
+    assert last["epoch"] == last["global_step"] // STEPS_PER_EPOCH == epoch
     loader_state = last["loops"]["fit_loop"]["state_dict"]["combined_loader"]
-    assert loader_state == [{"epoch": 1, "batches_done": 4}]  # saved by ResumableDataLoader
+    # saved by ResumableDataLoader
+    assert loader_state == [{"epoch": epoch, "batches_done": batches_done}]
     assert not list((killed_out / "checkpoints").glob(".*.tmp"))
 
     resumed = train(data, killed_out, "ckpt_path=last")
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     assert "dataloader is not resumable" not in resumed.stderr
-    print(f"3 train.py runs (plain, killed, resumed): {time.perf_counter() - start:.1f} s")
+    print(f"2 train.py runs (killed, resumed): {time.perf_counter() - start:.1f} s")
 
-    plain_metrics, plain_weights = final_state(tmp_path / "plain")
+    plain_metrics, plain_weights = final_state(plain)
     resumed_metrics, resumed_weights = final_state(killed_out)
     assert resumed_metrics == plain_metrics  # bit-identical floats
     assert plain_weights.keys() == resumed_weights.keys()
