@@ -9,8 +9,9 @@ The config names the data (and the generator options that make it), the runs, wh
 (``out``) and the document (``doc``); a variant config (``base: articulated300.yaml``) names
 only what it changes, e.g. ``articulated300_outliers25.yaml``, the same study with 25 % gross
 outliers in the cold-start flow. A run whose ``metrics.json`` exists is kept, so an
-interrupted study resumes; the document lists the finished runs only and names the missing
-ones.
+interrupted study resumes; a run that a killed study left unfinished resumes from its last
+checkpoint (``ckpt_path=last``). The document lists the finished runs only and names the
+missing ones.
 """
 
 from __future__ import annotations
@@ -110,11 +111,28 @@ def finished(command: Sequence[str]) -> Run | None:
     if not (run_dir / "metrics.json").is_file():
         return None
     run = read_run(run_dir)
-    given = sorted(f"{k}={v}" for k, v in run.overrides)
+    given = sorted(f"{k}={v}" for k, v in run.overrides if k != RESUME[0])
     if run.overrides and given != sorted("=".join(parse_override(o)) for o in command[1:-1]):
         raise ValueError(f"{run_dir} holds a run of other overrides ({' '.join(given)}); "
                          "remove it or choose another --out")
     return run
+
+
+#: what :func:`resumed` adds to the command of a run that a killed study left unfinished
+RESUME = ("ckpt_path", "last")
+
+
+def resumed(command: Sequence[str]) -> list[str]:
+    """``command``, resuming from the last checkpoint that an earlier start of it left in its
+    folder (a killed study), so that only the steps since that checkpoint are redone; the
+    resumed run ends as the uninterrupted one (docs/reliability.md, crash recovery)."""
+    if not (run_dir_of(command) / "checkpoints" / "last.ckpt").is_file():
+        return list(command)
+    return [*command[:-1], "=".join(RESUME), command[-1]]
+
+
+def was_resumed(run: Run) -> bool:
+    return RESUME in run.overrides
 
 
 def run_all(commands: Sequence[Sequence[str]], out: Path) -> list[str]:
@@ -270,10 +288,16 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
         lines.append(f"| {cfg.row_names[row]}{capped} | {seed} | "
                      + " | ".join(f"{m[k] * 100:.1f}" for k in SCORES)
                      + f" | {m.get('tested_epoch', float('nan')):.0f}"
-                     f" | {m.get('train_seconds', float('nan')) / 60:.1f} |")
+                     f" | {m.get('train_seconds', float('nan')) / 60:.1f}"
+                     + " (since resumed)" * was_resumed(run) + " |")
     if baseline:
         lines.append(f"| {cfg.baseline_name} | - | " + " | ".join(
             f"{baseline.metrics[k] * 100:.1f}" for k in SCORES) + " | - | - |")
+    resumed_runs = [run.path.name for run in runs.values() if was_resumed(run)]
+    if resumed_runs:
+        lines += ["", "Resumed from the last checkpoint of a killed start (`ckpt_path=last` "
+                  "added to the command above; train min counts the time since the resume): "
+                  + ", ".join(sorted(resumed_runs))]
     missing = [f"{r}_s{s}" for s in seeds for r in rows if (r, s) not in runs]
     if missing or not baseline:
         lines += ["", "Not finished: " + ", ".join(missing + ([] if baseline else ["baseline"]))]
@@ -309,8 +333,8 @@ def main(argv: Sequence[str] | None = None) -> str:
     known = check_data(root, cfg)
     failed = []
     for seed in cfg.seeds:
-        failed += run_all([c for (_, s), c in plan[1:-1] if s == seed and finished(c) is None],
-                          out)
+        failed += run_all([resumed(c) for (_, s), c in plan[1:-1]
+                           if s == seed and finished(c) is None], out)
     if finished(plan[-1][1]) is None:
         failed += run_all([plan[-1][1]], out)
     runs = {key: run for key, c in plan[1:-1] if (run := finished(c))}

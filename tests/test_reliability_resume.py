@@ -26,13 +26,14 @@ import torch
 from multibody.data.common import EpochSampler, ResumableDataLoader
 from multibody.data.generate import generate
 from multibody.fileio import atomic_save
+from multibody.reproduce.plots import read_columns
 from multibody.training.checkpoint_io import AtomicCheckpointIO
 from tests.helpers import ROOT, TINY_NET
 
 EVERY = 3
 STEPS_PER_EPOCH = 8
 RUN = (
-    "logger=none",
+    "logger=csv",
     "extras.print_config=false",
     "extras.num_threads=1",
     "callbacks.rich_progress_bar=null",
@@ -129,6 +130,11 @@ def test_killed_run_resumed_from_its_last_checkpoint_matches_an_uninterrupted_ru
     assert "flow_memory.flow" in plain_weights  # the online-updated flow memory too
     for key, value in plain_weights.items():
         assert torch.equal(value, resumed_weights[key]), key
+    # the resumed run's log is two CSV versions (before the kill, after the resume); read as one
+    # they give the uninterrupted run's validation curve
+    assert len(list(killed_out.glob("csv/version_*/metrics.csv"))) == 2
+    curve = read_columns(killed_out, ["val/AP"])["val/AP"]
+    assert curve == read_columns(plain, ["val/AP"])["val/AP"] and len(curve) == 3
 
 
 def test_epoch_order_depends_on_seed_and_epoch_only_and_resumes_mid_epoch():
@@ -171,6 +177,7 @@ def test_epoch_order_depends_on_seed_and_epoch_only_and_resumes_mid_epoch():
 CHILD = """
 import sys, torch
 from multibody.fileio import atomic_save
+from multibody.reproduce.plots import read_columns
 big = torch.arange(3_000_000, dtype=torch.float64)
 step = 0
 while True:

@@ -372,3 +372,25 @@ def test_document_names_runs_their_time_cap_stopped_and_the_plan_can_drop_the_ca
         assert not any(o.startswith("trainer.max_time=") for o in b.overrides)
         assert [o for o in a.overrides if not o.startswith("trainer.max_time=")] == list(
             b.overrides)
+
+
+def test_read_columns_takes_each_epoch_from_the_newest_csv_version(tmp_path):
+    from multibody.reproduce.plots import read_columns
+
+    def version(n: int, epochs: range, ap: float) -> None:
+        log = tmp_path / "csv" / f"version_{n}"
+        log.mkdir(parents=True)
+        (log / "metrics.csv").write_text("epoch,step,val/AP\n" + "".join(
+            f"{e},{10 * e},\n{e},,{ap + e / 100:.2f}\n" for e in epochs))
+
+    # an attempt that reached epoch 6, then a restart from scratch that reached epoch 2: the
+    # restart's epochs only, none of the old attempt's 3-6
+    version(0, range(7), 0.5)
+    version(1, range(3), 0.2)
+    assert read_columns(tmp_path, ["val/AP"])["val/AP"] == [(0, 0.2), (1, 0.21), (2, 0.22)]
+    # resumed in epoch 2 (versions numbered, not sorted as text: 10 after 2): epochs 0-1 kept
+    version(2, range(5), 0.3)
+    version(10, range(2, 4), 0.9)
+    series = read_columns(tmp_path, ["val/AP", "step"])
+    assert series["val/AP"] == [(0, 0.3), (1, 0.31), (2, 0.92), (3, 0.93)]
+    assert series["step"] == [(0, 0.0), (1, 10.0), (2, 20.0), (3, 30.0)]

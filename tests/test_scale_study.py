@@ -172,6 +172,38 @@ def test_wrong_data_other_overrides_and_failed_runs_are_named(tmp_path, monkeypa
     assert text.rstrip().endswith("Not finished: abl_s15, baseline")
 
 
+def test_a_killed_run_resumes_from_its_last_checkpoint_and_is_marked(tmp_path, monkeypatch):
+    script = load_script("scale_study")
+    data, out, doc = tmp_path / "data", (tmp_path / "runs").resolve(), tmp_path / "doc.md"
+    args = ["--root", str(data), "--out", str(out), "--seeds", "15", "16", "--doc", str(doc)]
+    fake_data(data)
+    fake_run(out / "baseline", 0.231)
+    cfg = script.OmegaConf.load(ROOT / "conf/scale_study/articulated300.yaml")
+    planned = {(row, seed): script.train_command(cfg, row, seed, data.resolve(), out)
+               for row in ("full", "abl") for seed in (15, 16)}
+    # killed after its first checkpoint, and killed before any
+    (out / "full_s15" / "checkpoints").mkdir(parents=True)
+    (out / "full_s15" / "checkpoints" / "last.ckpt").write_bytes(b"")
+    (out / "abl_s15" / "csv").mkdir(parents=True)
+    # finished after a resume: its recorded overrides have ckpt_path=last, and it is kept
+    fake_run(out / "full_s16", 0.483, overrides=[*planned["full", 16][1:-1], "ckpt_path=last"])
+    fake_run(out / "abl_s16", 0.435, overrides=planned["abl", 16][1:-1])
+    launched = []
+    monkeypatch.setattr(script, "run_all", lambda commands, out: launched.extend(commands) or [])
+    monkeypatch.setattr(script, "machine", lambda: "test machine")
+    text = script.main(args)
+    resumed, fresh = launched
+    assert resumed == [*planned["full", 15][:-1], "ckpt_path=last", planned["full", 15][-1]]
+    assert fresh == planned["abl", 15]
+    assert "| full model (experiment=demo) | 16 | 48.3 | 40.0 | 50.0 | 60.0 | 50.0 | 40.0 | " \
+           "70.0 | 5 | 30.0 (since resumed) |" in text
+    assert "| no consensus (model=abl_flow_both) | 16 | 43.5 | 40.0 | 50.0 | 60.0 | 50.0 | " \
+           "40.0 | 70.0 | 5 | 30.0 |" in text
+    assert ("Resumed from the last checkpoint of a killed start (`ckpt_path=last` added to the "
+            "command above; train min counts the time since the resume): full_s16") in text
+    assert text.rstrip().endswith("Not finished: full_s15, abl_s15")
+
+
 def test_paired_interval_narrows_with_seeds_and_refuses_what_it_cannot_judge():
     paired_interval = load_script("scale_study").paired_interval
     gaps = np.array([-1.8, 4.8, 0.3])

@@ -69,15 +69,30 @@ def plot_heatmap(values: np.ndarray, alphas: Sequence[float], taus: Sequence[flo
     return _save(fig, path)
 
 
+def _version_number(path: Path) -> int:
+    """N of a CSV log ``csv/version_N/metrics.csv`` (Lightning numbers each start of a run)."""
+    return int(path.parent.name.removeprefix("version_"))
+
+
 def read_columns(run_dir: Path, columns: Sequence[str]) -> dict[str, list[tuple[int, float]]]:
-    """(epoch, value) of each logged column, from every ``csv/version_*/metrics.csv``."""
+    """(epoch, value) of each logged column, from the run's ``csv/version_*/metrics.csv``.
+
+    Each start of ``train.py`` in one folder writes a new version: a run resumed from its last
+    checkpoint from the epoch it resumes in, a run restarted there from epoch 0. So each
+    version replaces what the older ones logged from its first epoch on, whatever the column,
+    and an older, longer attempt's later epochs are not mixed into a newer one.
+    """
     series: dict[str, list[tuple[int, float]]] = {column: [] for column in columns}
-    for path in sorted(Path(run_dir).glob("csv/version_*/metrics.csv")):
+    for path in sorted(Path(run_dir).glob("csv/version_*/metrics.csv"), key=_version_number):
         with path.open(newline="") as f:
-            for row in csv.DictReader(f):
-                for column in series:
-                    if row.get(column) and row.get("epoch"):
-                        series[column].append((int(float(row["epoch"])), float(row[column])))
+            rows = [row for row in csv.DictReader(f) if row.get("epoch")]
+        if not rows:
+            continue
+        first = min(int(float(row["epoch"])) for row in rows)
+        for column, values in series.items():
+            values[:] = [(epoch, value) for epoch, value in values if epoch < first]
+            values += [(int(float(row["epoch"])), float(row[column]))
+                       for row in rows if row.get(column)]
     return series
 
 
