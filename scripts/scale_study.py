@@ -104,6 +104,10 @@ def run_dir_of(command: Sequence[str]) -> Path:
     return Path(command[-1].split("=", 1)[1])
 
 
+#: what :func:`resumed` adds to the command of a run that a killed study left unfinished
+RESUME = ("ckpt_path", "last")
+
+
 def finished(command: Sequence[str]) -> Run | None:
     """The finished run of ``command`` (its ``hydra.run.dir`` holds ``metrics.json``), or None;
     a finished run of other overrides there is refused rather than reported as this one."""
@@ -111,23 +115,34 @@ def finished(command: Sequence[str]) -> Run | None:
     if not (run_dir / "metrics.json").is_file():
         return None
     run = read_run(run_dir)
-    given = sorted(f"{k}={v}" for k, v in run.overrides if k != RESUME[0])
-    if run.overrides and given != sorted("=".join(parse_override(o)) for o in command[1:-1]):
-        raise ValueError(f"{run_dir} holds a run of other overrides ({' '.join(given)}); "
-                         "remove it or choose another --out")
+    check_overrides(run_dir, run.overrides, command)
     return run
 
 
-#: what :func:`resumed` adds to the command of a run that a killed study left unfinished
-RESUME = ("ckpt_path", "last")
+def check_overrides(run_dir: Path, recorded: Sequence[tuple[str, str]],
+                    command: Sequence[str]) -> None:
+    """Refuse a run folder whose recorded overrides (less a resume's ``ckpt_path=last``) are
+    not those of ``command``: another study's run, to be neither reported nor resumed as it."""
+    given = sorted(f"{k}={v}" for k, v in recorded if (k, v) != RESUME)
+    if recorded and given != sorted("=".join(parse_override(o)) for o in command[1:-1]):
+        raise ValueError(f"{run_dir} holds a run of other overrides ({' '.join(given)}); "
+                         "remove it or choose another --out")
 
 
 def resumed(command: Sequence[str]) -> list[str]:
     """``command``, resuming from the last checkpoint that an earlier start of it left in its
     folder (a killed study), so that only the steps since that checkpoint are redone; the
-    resumed run ends as the uninterrupted one (docs/reliability.md, crash recovery)."""
-    if not (run_dir_of(command) / "checkpoints" / "last.ckpt").is_file():
+    resumed run ends as the uninterrupted one (docs/reliability.md, crash recovery). The
+    start must have been of ``command``: its checkpoint holds its data's flow memory."""
+    run_dir = run_dir_of(command)
+    if not (run_dir / "checkpoints" / "last.ckpt").is_file():
         return list(command)
+    overrides = run_dir / ".hydra" / "overrides.yaml"
+    if not overrides.is_file():
+        raise ValueError(f"{run_dir}: a checkpoint without .hydra/overrides.yaml, so not known "
+                         "to be of this study's command; remove it or choose another --out")
+    check_overrides(run_dir, [parse_override(str(o)) for o in OmegaConf.load(overrides)],
+                    command)
     return [*command[:-1], "=".join(RESUME), command[-1]]
 
 
@@ -141,7 +156,8 @@ def run_all(commands: Sequence[Sequence[str]], out: Path) -> list[str]:
     procs = []
     for command in commands:
         log = out / (run_dir_of(command).name + ".log")
-        with log.open("w") as handle:
+        # appended to, so that a resumed run's log keeps why its first start stopped
+        with log.open("a") as handle:
             procs.append((subprocess.Popen([sys.executable, *command], cwd=PROJECT_ROOT, env=env,
                                            stdout=handle, stderr=subprocess.STDOUT), log))
     return [str(log) for proc, log in procs if proc.wait() != 0]

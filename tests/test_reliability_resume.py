@@ -98,10 +98,13 @@ def plain(data, tmp_path_factory) -> Path:
     return out
 
 
-# (step killed in, the last checkpoint's epoch and its batches done in that epoch)
-@pytest.mark.parametrize("kill_step, epoch, batches_done", [(14, 1, 4), (22, 2, 5)])
+# the step killed in (before it is applied), and the last checkpoint's global step, epoch and
+# batches done in that epoch: recovery checkpoints every 3 steps and at each epoch's end
+@pytest.mark.parametrize(
+    "kill_step, global_step, epoch, batches_done", [(14, 12, 1, 4), (22, 21, 2, 5)]
+)
 def test_killed_run_resumed_from_its_last_checkpoint_matches_an_uninterrupted_run(
-    data, plain, tmp_path, kill_step, epoch, batches_done
+    data, plain, tmp_path, kill_step, global_step, epoch, batches_done
 ):
     start = time.perf_counter()
     killed_out = tmp_path / "killed"
@@ -111,8 +114,8 @@ def test_killed_run_resumed_from_its_last_checkpoint_matches_an_uninterrupted_ru
     assert not (killed_out / "metrics.json").exists()
     last = torch.load(killed_out / "checkpoints" / "last.ckpt", weights_only=True)
     # the kill lost the steps after the last recovery checkpoint, mid-epoch
-    assert last["global_step"] == kill_step - kill_step % EVERY
-    assert last["epoch"] == last["global_step"] // STEPS_PER_EPOCH == epoch
+    assert last["global_step"] == global_step
+    assert last["epoch"] == global_step // STEPS_PER_EPOCH == epoch
     loader_state = last["loops"]["fit_loop"]["state_dict"]["combined_loader"]
     # saved by ResumableDataLoader
     assert loader_state == [{"epoch": epoch, "batches_done": batches_done}]
@@ -177,7 +180,6 @@ def test_epoch_order_depends_on_seed_and_epoch_only_and_resumes_mid_epoch():
 CHILD = """
 import sys, torch
 from multibody.fileio import atomic_save
-from multibody.reproduce.plots import read_columns
 big = torch.arange(3_000_000, dtype=torch.float64)
 step = 0
 while True:

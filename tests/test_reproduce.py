@@ -374,7 +374,7 @@ def test_document_names_runs_their_time_cap_stopped_and_the_plan_can_drop_the_ca
             b.overrides)
 
 
-def test_read_columns_takes_each_epoch_from_the_newest_csv_version(tmp_path):
+def test_read_columns_lets_each_csv_version_replace_the_older_from_its_first_epoch(tmp_path):
     from multibody.reproduce.plots import read_columns
 
     def version(n: int, epochs: range, ap: float) -> None:
@@ -394,3 +394,14 @@ def test_read_columns_takes_each_epoch_from_the_newest_csv_version(tmp_path):
     series = read_columns(tmp_path, ["val/AP", "step"])
     assert series["val/AP"] == [(0, 0.3), (1, 0.31), (2, 0.92), (3, 0.93)]
     assert series["step"] == [(0, 0.0), (1, 10.0), (2, 20.0), (3, 30.0)]
+    # a test-only start (train=false, or eval.py on the folder) logs at epoch 0: it replaces
+    # nothing; a folder that is not one of the logger's numbered versions is not read
+    log = tmp_path / "csv" / "version_11"
+    log.mkdir()
+    (log / "metrics.csv").write_text("epoch,step,test/AP,val/AP\n0,0,0.7,\n")
+    backup = tmp_path / "csv" / "version_0_backup"
+    backup.mkdir()
+    (backup / "metrics.csv").write_text("epoch,val/AP\n0,0.99\n")
+    series = read_columns(tmp_path, ["val/AP", "test/AP"])
+    assert series["val/AP"] == [(0, 0.3), (1, 0.31), (2, 0.92), (3, 0.93)]
+    assert series["test/AP"] == [(0, 0.7)]

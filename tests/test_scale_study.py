@@ -182,9 +182,21 @@ def test_a_killed_run_resumes_from_its_last_checkpoint_and_is_marked(tmp_path, m
     planned = {(row, seed): script.train_command(cfg, row, seed, data.resolve(), out)
                for row in ("full", "abl") for seed in (15, 16)}
     # killed after its first checkpoint, and killed before any
-    (out / "full_s15" / "checkpoints").mkdir(parents=True)
-    (out / "full_s15" / "checkpoints" / "last.ckpt").write_bytes(b"")
+    killed = out / "full_s15"
+    (killed / "checkpoints").mkdir(parents=True)
+    (killed / "checkpoints" / "last.ckpt").write_bytes(b"")
+    (killed / ".hydra").mkdir()
+    recorded = killed / ".hydra" / "overrides.yaml"
     (out / "abl_s15" / "csv").mkdir(parents=True)
+    # a killed start of other data is not resumed: its checkpoint holds that data's flow memory
+    recorded.write_text("".join(f"- {o}\n" for o in planned["full", 15][1:-1]
+                                if not o.startswith("dataset.datamodule.root")))
+    with pytest.raises(ValueError, match="full_s15 holds a run of other overrides"):
+        script.resumed(planned["full", 15])
+    recorded.unlink()
+    with pytest.raises(ValueError, match="full_s15: a checkpoint without .hydra/overrides.yaml"):
+        script.resumed(planned["full", 15])
+    recorded.write_text("".join(f"- {o}\n" for o in planned["full", 15][1:-1]))
     # finished after a resume: its recorded overrides have ckpt_path=last, and it is kept
     fake_run(out / "full_s16", 0.483, overrides=[*planned["full", 16][1:-1], "ckpt_path=last"])
     fake_run(out / "abl_s16", 0.435, overrides=planned["abl", 16][1:-1])

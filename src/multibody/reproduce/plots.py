@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -69,28 +70,35 @@ def plot_heatmap(values: np.ndarray, alphas: Sequence[float], taus: Sequence[flo
     return _save(fig, path)
 
 
-def _version_number(path: Path) -> int:
-    """N of a CSV log ``csv/version_N/metrics.csv`` (Lightning numbers each start of a run)."""
-    return int(path.parent.name.removeprefix("version_"))
+#: the CSV logger's numbered versions (Lightning's own naming; other folders are not read)
+VERSION = re.compile(r"version_(\d+)")
+
+
+def _fits(row: Mapping[str, str]) -> bool:
+    """Whether a logged row is of training or validation (not of a test-only start, which
+    logs at epoch 0 whatever the checkpoint it tests)."""
+    return any(value and key not in ("epoch", "step") and not key.startswith("test/")
+               for key, value in row.items())
 
 
 def read_columns(run_dir: Path, columns: Sequence[str]) -> dict[str, list[tuple[int, float]]]:
-    """(epoch, value) of each logged column, from the run's ``csv/version_*/metrics.csv``.
+    """(epoch, value) of each logged column, from the run's ``csv/version_N/metrics.csv``.
 
     Each start of ``train.py`` in one folder writes a new version: a run resumed from its last
     checkpoint from the epoch it resumes in, a run restarted there from epoch 0. So each
-    version replaces what the older ones logged from its first epoch on, whatever the column,
-    and an older, longer attempt's later epochs are not mixed into a newer one.
+    version that trained replaces what the older ones logged from its first epoch on, whatever
+    the column, and an older, longer attempt's later epochs are not mixed into a newer one.
     """
     series: dict[str, list[tuple[int, float]]] = {column: [] for column in columns}
-    for path in sorted(Path(run_dir).glob("csv/version_*/metrics.csv"), key=_version_number):
+    logs = [(int(match[1]), path) for path in Path(run_dir).glob("csv/version_*/metrics.csv")
+            if (match := VERSION.fullmatch(path.parent.name))]
+    for _, path in sorted(logs):
         with path.open(newline="") as f:
             rows = [row for row in csv.DictReader(f) if row.get("epoch")]
-        if not rows:
-            continue
-        first = min(int(float(row["epoch"])) for row in rows)
+        trained = [int(float(row["epoch"])) for row in rows if _fits(row)]
         for column, values in series.items():
-            values[:] = [(epoch, value) for epoch, value in values if epoch < first]
+            if trained:
+                values[:] = [(epoch, value) for epoch, value in values if epoch < min(trained)]
             values += [(int(float(row["epoch"])), float(row[column]))
                        for row in rows if row.get(column)]
     return series
