@@ -7,8 +7,7 @@
 # moves rigidly and pulls the segmentation across the boundary, the error the consensus
 # reweighting (flow that the slot's predicted motion does not explain) is built for
 # (docs/findings.md, session 23). The radius and seeds 15-18 were chosen before any run;
-# seed 18's time went to two tau-10 runs on seed 15 (findings, session 23), and seed 17 did
-# not fit that session, so the document holds seeds 15 and 16.
+# seeds 15 and 16 ran in session 23, 17 and 18 in session 24.
 #   python scripts/scale_study.py --config conf/scale_study/articulated300_bleed.yaml
 base: articulated300.yaml
 title: The unsupervised training at 300 scenes, with flow that bleeds across part boundaries
@@ -17,4 +16,4 @@ doc: docs/results_300_bleed.md
 data:
   root: data/articulated_300_bleed
   options: [noise.bleed_radius=0.1]
-seeds: [15, 16]
+seeds: [15, 16, 17, 18]
