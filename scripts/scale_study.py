@@ -32,7 +32,7 @@ from scipy import stats
 
 from multibody.config import CONF_DIR, PROJECT_ROOT
 from multibody.data.generate import dotted, parse_options
-from multibody.report import Run, parse_override, read_run
+from multibody.report import Run, parse_override, read_overrides, read_run
 from multibody.reproduce.document import machine
 from multibody.reproduce.plots import read_columns
 
@@ -137,12 +137,12 @@ def resumed(command: Sequence[str]) -> list[str]:
     run_dir = run_dir_of(command)
     if not (run_dir / "checkpoints" / "last.ckpt").is_file():
         return list(command)
-    overrides = run_dir / ".hydra" / "overrides.yaml"
-    if not overrides.is_file():
-        raise ValueError(f"{run_dir}: a checkpoint without .hydra/overrides.yaml, so not known "
-                         "to be of this study's command; remove it or choose another --out")
-    check_overrides(run_dir, [parse_override(str(o)) for o in OmegaConf.load(overrides)],
-                    command)
+    recorded = read_overrides(run_dir)
+    if not recorded:
+        raise ValueError(f"{run_dir}: a checkpoint without .hydra/overrides.yaml (or with none "
+                         "recorded there), so not known to be of this study's command; remove "
+                         "it or choose another --out")
+    check_overrides(run_dir, recorded, command)
     return [*command[:-1], "=".join(RESUME), command[-1]]
 
 

@@ -95,11 +95,16 @@ def read_run(run_dir: str | Path) -> Run:
     if config_file.is_file():
         value = OmegaConf.select(OmegaConf.load(config_file), "seed")
         seed = int(value) if value is not None else None
-    overrides_file = run_dir / ".hydra" / "overrides.yaml"
-    overrides = ()
-    if overrides_file.is_file():
-        overrides = tuple(parse_override(str(item)) for item in OmegaConf.load(overrides_file))
-    return Run(run_dir, dataset, model, seed, metrics, overrides)
+    return Run(run_dir, dataset, model, seed, metrics, read_overrides(run_dir))
+
+
+def read_overrides(run_dir: str | Path) -> tuple[tuple[str, str], ...]:
+    """The command-line overrides of a run's last start, as (key, value) in the order given,
+    from ``.hydra/overrides.yaml`` (empty without one)."""
+    path = Path(run_dir) / ".hydra" / "overrides.yaml"
+    if not path.is_file():
+        return ()
+    return tuple(parse_override(str(item)) for item in OmegaConf.load(path))
 
 
 def parse_override(text: str) -> tuple[str, str]:

@@ -96,9 +96,10 @@ def read_columns(run_dir: Path, columns: Sequence[str]) -> dict[str, list[tuple[
         with path.open(newline="") as f:
             rows = [row for row in csv.DictReader(f) if row.get("epoch")]
         trained = [int(float(row["epoch"])) for row in rows if _fits(row)]
+        first = min(trained) if trained else None
         for column, values in series.items():
-            if trained:
-                values[:] = [(epoch, value) for epoch, value in values if epoch < min(trained)]
+            if first is not None:
+                values[:] = [(epoch, value) for epoch, value in values if epoch < first]
             values += [(int(float(row["epoch"])), float(row[column]))
                        for row in rows if row.get(column)]
     return series
