@@ -8,10 +8,14 @@ cold-start flow once, and a document of the measured numbers with their commands
 The config names the data (and the generator options that make it), the runs, where they go
 (``out``) and the document (``doc``); a variant config (``base: articulated300.yaml``) names
 only what it changes, e.g. ``articulated300_outliers25.yaml``, the same study with 25 % gross
-outliers in the cold-start flow. A run whose ``metrics.json`` exists is kept, so an
-interrupted study resumes; a run that a killed study left unfinished resumes from its last
-checkpoint (``ckpt_path=last``). The document lists the finished runs only and names the
-missing ones.
+outliers in the cold-start flow. Unfinished runs are started ``side_by_side`` at a time (a
+seed's pair together when the study starts from scratch). A run whose ``metrics.json`` exists
+is kept, so an interrupted study resumes; a run that a killed study left unfinished resumes
+from its last checkpoint (``ckpt_path=last``). A config with ``retest`` overrides tests each
+finished run's selected checkpoint a second time with them (``eval.py``, into
+``<run>/retest``; e.g. ``articulated300_ensemble.yaml``, the test-time rotation ensemble), and
+the targets read that test. The document lists the finished runs only and names the missing
+ones.
 """
 
 from __future__ import annotations
@@ -56,6 +60,32 @@ def train_command(cfg: DictConfig, row: str, seed: int, root: Path, out: Path) -
     """``train.py`` for one (row, seed), writing into ``out/<row>_s<seed>``."""
     return ["train.py", *cfg.rows[row], *data_overrides(cfg, root), f"seed={seed}", *cfg.train,
             f"hydra.run.dir={out / f'{row}_s{seed}'}"]
+
+
+#: where a run's retest (``retest`` overrides) writes, inside the run's folder
+RETEST_DIR = "retest"
+
+
+def selected_checkpoint(run_dir: Path, tested_epoch: int | None) -> Path:
+    """The checkpoint that train.py tested: the one that ModelCheckpoint kept for the tested
+    epoch (its ``filename``, conf/callbacks/model_checkpoint.yaml); a placeholder for a run
+    not yet finished (``tested_epoch`` None: ``epoch_NNN.ckpt``, as a dry run shows it)."""
+    if tested_epoch is None:
+        return run_dir / "checkpoints" / "epoch_NNN.ckpt"
+    path = run_dir / "checkpoints" / f"epoch_{tested_epoch:03d}.ckpt"
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir}: tested epoch {tested_epoch}, but no {path.name} in "
+                                "its checkpoints/ to retest")
+    return path
+
+
+def retest_command(cfg: DictConfig, row: str, seed: int, root: Path, run_dir: Path,
+                   tested_epoch: int | None) -> list[str]:
+    """``eval.py`` of a training run's selected checkpoint with the ``retest`` overrides, on
+    the run's data and configuration, writing into ``<run_dir>/retest``."""
+    return ["eval.py", *cfg.rows[row], *data_overrides(cfg, root), f"seed={seed}", *cfg.retest,
+            f"ckpt_path={selected_checkpoint(run_dir, tested_epoch)}",
+            f"hydra.run.dir={run_dir / RETEST_DIR}"]
 
 
 def baseline_command(cfg: DictConfig, root: Path, out: Path) -> list[str]:
@@ -153,14 +183,26 @@ def was_resumed(run: Run) -> bool:
 def run_all(commands: Sequence[Sequence[str]], out: Path) -> list[str]:
     """Run the commands side by side, one thread each; the logs of those that failed."""
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    out.mkdir(parents=True, exist_ok=True)
     procs = []
     for command in commands:
-        log = out / (run_dir_of(command).name + ".log")
+        run_dir = run_dir_of(command)
+        name = (f"{run_dir.parent.name}_{run_dir.name}" if run_dir.name == RETEST_DIR
+                else run_dir.name)
+        log = out / (name + ".log")
         # appended to, so that a resumed run's log keeps why its first start stopped
         with log.open("a") as handle:
             procs.append((subprocess.Popen([sys.executable, *command], cwd=PROJECT_ROOT, env=env,
                                            stdout=handle, stderr=subprocess.STDOUT), log))
     return [str(log) for proc, log in procs if proc.wait() != 0]
+
+
+def run_in_groups(commands: Sequence[Sequence[str]], out: Path, size: int) -> list[str]:
+    """:func:`run_all` on ``size`` commands at a time, in order; the logs of the failed."""
+    if size < 1:
+        raise ValueError(f"side_by_side must be at least 1, got {size}")
+    return [log for start in range(0, len(commands), size)
+            for log in run_all(commands[start:start + size], out)]
 
 
 #: written beside the data's meta.json when the study generates it: the generator call
@@ -240,12 +282,80 @@ def mean_val_ap(run_dir: Path, from_epoch: int) -> float:
     return float(np.mean(values)) * 100 if values else float("nan")
 
 
-def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | None,
-             commands: Sequence[str], command_line: str, configs: Sequence[Path],
-             generator_known: bool) -> str:
-    """The markdown of the finished runs: per-seed AP, the two targets, every run's row."""
+def seed_table(cfg: DictConfig, ap: dict[tuple[str, int], float], base: float | None
+               ) -> list[str]:
+    """Per-seed test AP of every row and the baseline, with the mean over the seeds that have
+    every row (and over the first row's own seeds, where it has more)."""
+    rows, seeds = list(cfg.rows), list(cfg.seeds)
+    base_cell = f"{base:.1f}" if base is not None else "missing"
+    lines = ["| seed | " + " | ".join(cfg.row_names[r] for r in rows)
+             + f" | {cfg.baseline_name} (same flow) |", "|---|" + "---:|" * (len(rows) + 1)]
+    for seed in seeds:
+        cells = [f"{ap[r, seed]:.1f}" if (r, seed) in ap else "missing" for r in rows]
+        lines.append(f"| {seed} | " + " | ".join(cells) + f" | {base_cell} |")
+    both = [s for s in seeds if all((r, s) in ap for r in rows)]
+    if both:
+        lines.append(f"| mean ± std ({len(both)} seed{'s' * (len(both) > 1)}) | " + " | ".join(
+            mean_std([ap[r, s] for s in both]) for r in rows) + f" | {base_cell} |")
+    first = [s for s in seeds if (rows[0], s) in ap]
+    if len(first) > len(both):
+        lines.append(f"| mean ± std, {cfg.row_names[rows[0]]} alone ({len(first)} seeds) | "
+                     + mean_std([ap[rows[0], s] for s in first]) + " |" * (len(rows) + 1))
+    return lines
+
+
+def target_lines(cfg: DictConfig, ap: dict[tuple[str, int], float], base: float) -> list[str]:
+    """The two targets: the first row at least ``margin`` above the baseline (on its seeds),
+    and above the second row (paired, on the seeds with both)."""
     rows, seeds = list(cfg.rows), list(cfg.seeds)
     names = [cfg.row_names[r] for r in rows]
+    first = np.array([ap[rows[0], s] for s in seeds if (rows[0], s) in ap])
+    both = [s for s in seeds if all((r, s) in ap for r in rows)]
+    lines = []
+    if len(first):
+        need = base + cfg.margin * 100
+        verdict = "holds" if first.mean() >= need else "does not hold"
+        lines.append(f"- {names[0]} at least {cfg.margin * 100:.0f} AP above "
+                     f"{cfg.baseline_name}: **{verdict}** (mean {first.mean():.1f} against "
+                     f"{need:.1f}; per seed "
+                     f"{(first >= need).sum()} of {len(first)})")
+    if both:
+        full, abl = (np.array([ap[r, s] for s in both]) for r in rows[:2])
+        verdict, detail = paired_verdict(full, abl, cfg.confidence)
+        lines.append(f"- {names[0]} above {names[1]}: **{verdict}** ({detail})")
+    return lines
+
+
+def run_table(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | None,
+              trained: bool) -> list[str]:
+    """Every run's scores, in the rows' order (``trained``: with the training columns)."""
+    rows = list(cfg.rows)
+    extra = " | tested epoch | train min |" if trained else " |"
+    lines = ["| run | seed | " + " | ".join(SCORES) + extra,
+             "|---|---:|" + "---:|" * (len(SCORES) + 2 * trained)]
+    for (row, seed), run in sorted(runs.items(), key=lambda kv: (rows.index(kv[0][0]), kv[0][1])):
+        m = run.metrics
+        capped = " (time cap)" if m.get("time_limit_reached") else ""
+        cells = " | ".join(f"{m[k] * 100:.1f}" for k in SCORES)
+        if trained:
+            cells += (f" | {m.get('tested_epoch', float('nan')):.0f}"
+                      f" | {m.get('train_seconds', float('nan')) / 60:.1f}"
+                      + " (since resumed)" * was_resumed(run))
+        lines.append(f"| {cfg.row_names[row]}{capped} | {seed} | {cells} |")
+    if baseline:
+        lines.append(f"| {cfg.baseline_name} | - | " + " | ".join(
+            f"{baseline.metrics[k] * 100:.1f}" for k in SCORES) + " | - | - |" * trained
+            + " |" * (not trained))
+    return lines
+
+
+def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | None,
+             commands: Sequence[str], command_line: str, configs: Sequence[Path],
+             generator_known: bool, retests: dict[tuple[str, int], Run] | None = None) -> str:
+    """The markdown of the finished runs: per-seed AP, the two targets, every run's row; with
+    ``retests`` (the ``retest`` config), the targets read the retests' AP and train.py's own
+    test is shown beside them."""
+    rows, seeds = list(cfg.rows), list(cfg.seeds)
     lines = [
         f"# {cfg.title}", "",
         f"Generated by `{command_line}` on {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC "
@@ -259,62 +369,50 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
                                    or "the defaults")
         + ("" if generator_known else
            f" (not checked: the data was there before the study, without its {GENERATED_BY})"),
-        "- Each seed's two training runs are started side by side at one thread each "
-        "(a resumed run may have run alone); one-thread training is deterministic on one "
-        "machine type", "",
-        "Commands:", "", "```bash", *commands, "```", "",
-        "| seed | " + " | ".join(names) + f" | {cfg.baseline_name} (same flow) |",
-        "|---|" + "---:|" * (len(rows) + 1),
-    ]
-    # in percent before any mean, so that the table and the targets round the same numbers
+        f"- The unfinished training runs are started {cfg.side_by_side} at a time at one thread "
+        "each, a seed's pair together when the study starts from scratch; one-thread training "
+        "is deterministic on one machine type, so which runs share the machine changes only "
+        "the time", "",
+        "Commands:", "", "```bash", *commands, "```", ""]
+    # in percent before any mean, so that the tables and the targets round the same numbers
     ap = {key: run.metrics["AP"] * 100 for key, run in runs.items()}
-    base = baseline.metrics["AP"] * 100 if baseline else float("nan")
-    base_cell = f"{base:.1f}" if baseline else "missing"
-    for seed in seeds:
-        cells = [f"{ap[r, seed]:.1f}" if (r, seed) in ap else "missing" for r in rows]
-        lines.append(f"| {seed} | " + " | ".join(cells) + f" | {base_cell} |")
+    base = baseline.metrics["AP"] * 100 if baseline else None
+    if retests is not None:
+        retest_ap = {key: run.metrics["AP"] * 100 for key, run in retests.items()}
+        lines += [f"Test AP with {cfg.retest_name} (each run's selected checkpoint tested again "
+                  "by the `eval.py` commands above; the targets read these):", "",
+                  *seed_table(cfg, retest_ap, base), ""]
+        if base is not None:
+            lines += ["Targets, on these tests:", "", *target_lines(cfg, retest_ap, base), ""]
+        lines += ["Test AP of train.py's own test (one pass of each pair):", ""]
+    lines += [*seed_table(cfg, ap, base), ""]
+    if base is not None and ap:
+        lines += ["Targets, on train.py's test:" if retests is not None else
+                  "Targets, on the seeds with the runs they compare:", "",
+                  *target_lines(cfg, ap, base), ""]
     both = [s for s in seeds if all((r, s) in runs for r in rows)]
     if both:
-        lines.append(f"| mean ± std ({len(both)} seed{'s' * (len(both) > 1)}) | " + " | ".join(
-            mean_std([ap[r, s] for s in both]) for r in rows) + f" | {base_cell} |")
-    lines.append("")
-    if both and baseline:
-        full, abl = (np.array([ap[r, s] for s in both]) for r in rows[:2])
-        need = base + cfg.margin * 100
         val_full, val_abl = (np.array([mean_val_ap(runs[r, s].path, cfg.val_from_epoch)
                                        for s in both]) for r in rows[:2])
-        verdict, detail = paired_verdict(full, abl, cfg.confidence)
         _, val_detail = paired_verdict(val_full, val_abl, cfg.confidence)
-        lines += [
-            "Targets, on the seeds with both runs:", "",
-            f"- {names[0]} at least {cfg.margin * 100:.0f} AP above {cfg.baseline_name}: "
-            f"**{'holds' if full.mean() >= need else 'does not hold'}** (mean "
-            f"{full.mean():.1f} against {need:.1f}; per seed {(full >= need).sum()} of "
-            f"{len(full)})",
-            f"- {names[0]} above {names[1]}: **{verdict}** ({detail})", "",
-            f"Validation AP averaged over the epochs from {cfg.val_from_epoch} on (the "
-            "consensus acts from there; every epoch's network, so no checkpoint selection; "
-            f"a second view, not a target): {val_detail}", ""]
+        lines += [f"Validation AP averaged over the epochs from {cfg.val_from_epoch} on (the "
+                  "consensus acts from there; every epoch's network, so no checkpoint "
+                  f"selection; a second view, not a target): {val_detail}", ""]
     lines += ["Every run (test split, the checkpoint selected by validation AP):", "",
-              "| run | seed | " + " | ".join(SCORES) + " | tested epoch | train min |",
-              "|---|---:|" + "---:|" * (len(SCORES) + 2)]
-    for (row, seed), run in sorted(runs.items(), key=lambda kv: (rows.index(kv[0][0]), kv[0][1])):
-        m = run.metrics
-        capped = " (time cap)" if m.get("time_limit_reached") else ""
-        lines.append(f"| {cfg.row_names[row]}{capped} | {seed} | "
-                     + " | ".join(f"{m[k] * 100:.1f}" for k in SCORES)
-                     + f" | {m.get('tested_epoch', float('nan')):.0f}"
-                     f" | {m.get('train_seconds', float('nan')) / 60:.1f}"
-                     + " (since resumed)" * was_resumed(run) + " |")
-    if baseline:
-        lines.append(f"| {cfg.baseline_name} | - | " + " | ".join(
-            f"{baseline.metrics[k] * 100:.1f}" for k in SCORES) + " | - | - |")
+              *run_table(cfg, runs, baseline, trained=True)]
+    if retests:
+        lines += ["", f"Every retest (test split, the same checkpoint, {cfg.retest_name}; "
+                  f"{cfg.baseline_name} as tested once):", "",
+                  *run_table(cfg, retests, baseline, trained=False)]
     resumed_runs = [run.path.name for run in runs.values() if was_resumed(run)]
     if resumed_runs:
         lines += ["", "Resumed from the last checkpoint of a killed start (`ckpt_path=last` "
                   "added to the command above; train min counts the time since the resume): "
                   + ", ".join(sorted(resumed_runs))]
     missing = [f"{r}_s{s}" for s in seeds for r in rows if (r, s) not in runs]
+    if retests is not None:
+        missing += [f"{r}_s{s}/{RETEST_DIR}" for s in seeds for r in rows
+                    if (r, s) in runs and (r, s) not in retests]
     if missing or not baseline:
         lines += ["", "Not finished: " + ", ".join(missing + ([] if baseline else ["baseline"]))]
     return "\n".join(lines) + "\n"
@@ -338,26 +436,40 @@ def main(argv: Sequence[str] | None = None) -> str:
     plan += [((row, seed), train_command(cfg, row, seed, root, out))
              for seed in cfg.seeds for row in cfg.rows]
     plan.append((("baseline",), baseline_command(cfg, root, out)))
-    commands = [shown(c) for _, c in plan]
+    training = plan[1:-1]
+
+    def retest_plan(epochs: dict[tuple[str, int], int | None]) -> list[tuple[tuple, list[str]]]:
+        return [(key, retest_command(cfg, *key, root, run_dir_of(c), epochs.get(key)))
+                for key, c in training if cfg.retest and key in epochs]
+
+    shown_plan = [c for _, c in plan] + [c for _, c in retest_plan(dict.fromkeys(
+        key for key, _ in training))]
     if args.dry_run:
-        print("\n".join(commands))
-        return "\n".join(commands)
+        text = "\n".join(shown(c) for c in shown_plan)
+        print(text)
+        return text
     out.mkdir(parents=True, exist_ok=True)
     if not (root / "mbs-sapien" / "meta.json").is_file():
         subprocess.run([sys.executable, *plan[0][1]], cwd=PROJECT_ROOT, check=True)
         (root / "mbs-sapien" / GENERATED_BY).write_text(json.dumps(generator_record(cfg)) + "\n")
     known = check_data(root, cfg)
-    failed = []
-    for seed in cfg.seeds:
-        failed += run_all([resumed(c) for (_, s), c in plan[1:-1]
-                           if s == seed and finished(c) is None], out)
+    failed = run_in_groups([resumed(c) for _, c in training if finished(c) is None], out,
+                           cfg.side_by_side)
     if finished(plan[-1][1]) is None:
         failed += run_all([plan[-1][1]], out)
-    runs = {key: run for key, c in plan[1:-1] if (run := finished(c))}
+    runs = {key: run for key, c in training if (run := finished(c))}
+    retests = None
+    commands = [shown(c) for _, c in plan]
+    if cfg.retest:
+        planned = retest_plan({key: int(run.metrics["tested_epoch"]) for key, run in runs.items()})
+        failed += run_in_groups([c for _, c in planned if finished(c) is None], out,
+                                cfg.side_by_side)
+        retests = {key: run for key, c in planned if (run := finished(c))}
+        commands += [shown(c) for _, c in planned]
     command_line = "python scripts/scale_study.py " + " ".join(
         shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     text = document(cfg, runs, finished(plan[-1][1]), commands, command_line.strip(),
-                    configs, known)
+                    configs, known, retests)
     doc = Path(args.doc or cfg.doc)
     doc.parent.mkdir(parents=True, exist_ok=True)
     doc.write_text(text)

@@ -78,7 +78,9 @@ def test_finished_runs_are_kept_and_tabulated(tmp_path, monkeypatch):
     assert doc.read_text() == text
     assert "| 15 | 47.4 | 49.2 | 23.1 |" in text and "| 16 | 48.3 | missing | 23.1 |" in text
     assert "| mean ± std (1 seed) | 47.4 | 49.2 | 23.1 |" in text
-    assert "20 AP above DBSCAN: **holds** (mean 47.4 against 43.1; per seed 1 of 1)" in text
+    # the first target reads every seed of the full model, the second only the paired ones
+    assert "| mean ± std, full model (experiment=demo) alone (2 seeds) | 47.8 ± 0.6 | | |" in text
+    assert "20 AP above DBSCAN: **holds** (mean 47.8 against 43.1; per seed 2 of 2)" in text
     assert "above no consensus (model=abl_flow_both): **inconclusive** (mean 47.4 against " \
            "49.2; ahead for 0 of 1 seeds; differences -1.8; one seed)" in text
     assert "| no consensus (model=abl_flow_both) | 15 | 49.2 | 40.0 |" in text
@@ -319,3 +321,67 @@ def test_base_configs_merge_late_and_bad_chains_are_named(tmp_path):
         load_config(tmp_path / "d.yaml")
     with pytest.raises(FileNotFoundError, match="no scale study config"):
         load_config(tmp_path / "nothing.yaml")
+
+
+def test_a_retest_study_tests_each_selected_checkpoint_again_and_judges_on_it(tmp_path,
+                                                                            monkeypatch):
+    script = load_script("scale_study")
+    config = ROOT / "conf/scale_study/articulated300_ensemble.yaml"
+    data, out, doc = tmp_path / "data", (tmp_path / "runs").resolve(), tmp_path / "doc.md"
+    args = ["--config", str(config), "--root", str(data), "--out", str(out), "--seeds", "15",
+            "16", "--doc", str(doc)]
+    dry = script.main([*args, "--dry-run"]).splitlines()
+    retests = [line for line in dry if "eval.py experiment=demo" in line]
+    assert len(retests) == 4 and all("model.module.eval_rotations=8" in line for line in retests)
+    assert retests[0].endswith(f"ckpt_path={out}/full_s15/checkpoints/epoch_NNN.ckpt "
+                               f"hydra.run.dir={out}/full_s15/retest")
+    fake_data(data)
+    fake_run(out / "baseline", 0.231)
+    for name, ap, epoch in [("full_s15", 0.424, 6), ("abl_s15", 0.45, 8), ("full_s16", 0.43, 5),
+                            ("abl_s16", 0.41, 3)]:
+        fake_run(out / name, ap, epoch)
+        (out / name / "checkpoints").mkdir()
+        (out / name / "checkpoints" / f"epoch_{epoch:03d}.ckpt").write_bytes(b"")
+    (out / "abl_s16" / "checkpoints" / "epoch_003.ckpt").unlink()
+    launched = []
+    monkeypatch.setattr(script, "run_all", lambda commands, out: launched.extend(commands) or [])
+    monkeypatch.setattr(script, "machine", lambda: "test machine")
+    with pytest.raises(FileNotFoundError, match="abl_s16: tested epoch 3, but no epoch_003.ckpt"):
+        script.main(args)
+    (out / "abl_s16" / "checkpoints" / "epoch_003.ckpt").write_bytes(b"")
+    retested = {"full_s15": 0.452, "abl_s15": 0.46, "full_s16": 0.445}
+
+    def fake_retests(commands, out):
+        for command in commands:
+            run_dir = script.run_dir_of(command)
+            if run_dir.parent.name in retested:  # abl_s16's retest fails
+                fake_run(run_dir, retested[run_dir.parent.name], overrides=command[1:-1])
+        return [f"{len(commands)} ran"]
+
+    monkeypatch.setattr(script, "run_all", fake_retests)
+    with pytest.raises(RuntimeError, match="runs failed"):
+        script.main(args)
+    text = doc.read_text()
+    # the retests in two groups of two, each of its run's tested checkpoint
+    assert text.count("eval.py experiment=demo") == 4
+    assert f"ckpt_path={out}/full_s16/checkpoints/epoch_005.ckpt model" not in text
+    assert (f"seed=16 extras.num_threads=1 logger=csv model.module.eval_rotations=8 "
+            f"ckpt_path={out}/full_s16/checkpoints/epoch_005.ckpt "
+            f"hydra.run.dir={out}/full_s16/retest") in text
+    ensemble, single = text.split("Test AP of train.py's own test")
+    assert "| 15 | 45.2 | 46.0 | 23.1 |\n| 16 | 44.5 | missing | 23.1 |" in ensemble
+    assert "20 AP above DBSCAN: **holds** (mean 44.9 against 43.1; per seed 2 of 2)" in ensemble
+    assert "above no consensus (model=abl_flow_both): **inconclusive** (mean 45.2 against " \
+           "46.0; ahead for 0 of 2" not in ensemble
+    assert "**inconclusive** (mean 45.2 against 46.0; ahead for 0 of 1 seeds" in ensemble
+    assert "| 16 | 43.0 | 41.0 | 23.1 |" in single
+    assert "20 AP above DBSCAN: **does not hold** (mean 42.7 against 43.1; per seed 0 of 2)" \
+        in single
+    assert "| the rotation ensemble (8 passes)" not in text
+    assert "| full model (experiment=demo) | 16 | 44.5 | 40.0 |" in text.split("Every retest")[1]
+    assert text.rstrip().endswith("Not finished: abl_s16/retest")
+    # a rerun keeps the finished retests and redoes only the failed one
+    launched.clear()
+    monkeypatch.setattr(script, "run_all", lambda commands, out: launched.extend(commands) or [])
+    script.main(args)
+    assert [script.run_dir_of(c) for c in launched] == [out / "abl_s16" / "retest"]

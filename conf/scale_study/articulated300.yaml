@@ -14,6 +14,8 @@ data:
   # generator options (python -m multibody.data.generate KIND ... KEY=VALUE)
   options: []
 seeds: [15, 16, 17, 18, 19, 20]
+# how many unfinished training runs (and retests) are started side by side, one thread each
+side_by_side: 2
 # overrides of every training run; the time cap only guards a hung run (a run takes about
 # 31-37 min beside its pair on an AMD EPYC 2-core machine)
 train: [extras.num_threads=1, trainer.max_epochs=9, trainer.max_time=00:01:30:00, logger=csv]
@@ -35,3 +37,8 @@ confidence: 0.95
 # the document also compares the validation AP averaged over the epochs from this one on:
 # the epoch the consensus starts (callbacks.consensus_reweighting.warmup_epochs)
 val_from_epoch: 2
+# overrides of a second test of every finished training run: eval.py on its selected
+# checkpoint, into <run>/retest, that the targets then read (null: none; e.g.
+# articulated300_ensemble.yaml), and how the document names it
+retest: null
+retest_name: null
