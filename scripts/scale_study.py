@@ -26,7 +26,8 @@ import os
 import shlex
 import subprocess
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -62,30 +63,26 @@ def train_command(cfg: DictConfig, row: str, seed: int, root: Path, out: Path) -
             f"hydra.run.dir={out / f'{row}_s{seed}'}"]
 
 
-#: where a run's retest (``retest`` overrides) writes, inside the run's folder
-RETEST_DIR = "retest"
-
-
 def selected_checkpoint(run_dir: Path, tested_epoch: int | None) -> Path:
     """The checkpoint that train.py tested: the one that ModelCheckpoint kept for the tested
     epoch (its ``filename``, conf/callbacks/model_checkpoint.yaml); a placeholder for a run
     not yet finished (``tested_epoch`` None: ``epoch_NNN.ckpt``, as a dry run shows it)."""
-    if tested_epoch is None:
-        return run_dir / "checkpoints" / "epoch_NNN.ckpt"
-    path = run_dir / "checkpoints" / f"epoch_{tested_epoch:03d}.ckpt"
-    if not path.is_file():
-        raise FileNotFoundError(f"{run_dir}: tested epoch {tested_epoch}, but no {path.name} in "
-                                "its checkpoints/ to retest")
-    return path
+    name = "epoch_NNN" if tested_epoch is None else f"epoch_{tested_epoch:03d}"
+    return run_dir / "checkpoints" / f"{name}.ckpt"
 
 
 def retest_command(cfg: DictConfig, row: str, seed: int, root: Path, run_dir: Path,
                    tested_epoch: int | None) -> list[str]:
     """``eval.py`` of a training run's selected checkpoint with the ``retest`` overrides, on
-    the run's data and configuration, writing into ``<run_dir>/retest``."""
+    the run's data and configuration, writing into ``<run_dir>/<retest_dir>``."""
     return ["eval.py", *cfg.rows[row], *data_overrides(cfg, root), f"seed={seed}", *cfg.retest,
             f"ckpt_path={selected_checkpoint(run_dir, tested_epoch)}",
-            f"hydra.run.dir={run_dir / RETEST_DIR}"]
+            f"hydra.run.dir={run_dir / cfg.retest_dir}"]
+
+
+def checkpoint_of(command: Sequence[str]) -> Path:
+    """The ``ckpt_path`` that a retest command tests."""
+    return Path(next(o.split("=", 1)[1] for o in command if o.startswith("ckpt_path=")))
 
 
 def baseline_command(cfg: DictConfig, root: Path, out: Path) -> list[str]:
@@ -138,13 +135,18 @@ def run_dir_of(command: Sequence[str]) -> Path:
 RESUME = ("ckpt_path", "last")
 
 
-def finished(command: Sequence[str]) -> Run | None:
+def finished(command: Sequence[str], recorded: bool = False) -> Run | None:
     """The finished run of ``command`` (its ``hydra.run.dir`` holds ``metrics.json``), or None;
-    a finished run of other overrides there is refused rather than reported as this one."""
+    a finished run of other overrides there is refused rather than reported as this one, and
+    so, with ``recorded``, is one without recorded overrides (a retest, which only this
+    script writes)."""
     run_dir = run_dir_of(command)
     if not (run_dir / "metrics.json").is_file():
         return None
     run = read_run(run_dir)
+    if recorded and not run.overrides:
+        raise ValueError(f"{run_dir} holds metrics.json without .hydra/overrides.yaml, so not "
+                         "known to be this study's retest; remove it")
     check_overrides(run_dir, run.overrides, command)
     return run
 
@@ -187,8 +189,8 @@ def run_all(commands: Sequence[Sequence[str]], out: Path) -> list[str]:
     procs = []
     for command in commands:
         run_dir = run_dir_of(command)
-        name = (f"{run_dir.parent.name}_{run_dir.name}" if run_dir.name == RETEST_DIR
-                else run_dir.name)
+        # a retest's log is named after its run too
+        name = run_dir.name if run_dir.parent == out else f"{run_dir.parent.name}_{run_dir.name}"
         log = out / (name + ".log")
         # appended to, so that a resumed run's log keeps why its first start stopped
         with log.open("a") as handle:
@@ -299,7 +301,8 @@ def seed_table(cfg: DictConfig, ap: dict[tuple[str, int], float], base: float | 
             mean_std([ap[r, s] for s in both]) for r in rows) + f" | {base_cell} |")
     first = [s for s in seeds if (rows[0], s) in ap]
     if len(first) > len(both):
-        lines.append(f"| mean ± std, {cfg.row_names[rows[0]]} alone ({len(first)} seeds) | "
+        lines.append(f"| mean ± std, {cfg.row_names[rows[0]]} alone ({len(first)} seed"
+                     f"{'s' * (len(first) > 1)}) | "
                      + mean_std([ap[rows[0], s] for s in first]) + " |" * (len(rows) + 1))
     return lines
 
@@ -327,15 +330,18 @@ def target_lines(cfg: DictConfig, ap: dict[tuple[str, int], float], base: float)
 
 
 def run_table(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | None,
-              trained: bool) -> list[str]:
-    """Every run's scores, in the rows' order (``trained``: with the training columns)."""
-    rows = list(cfg.rows)
+              retests: dict[tuple[str, int], Run] | None = None) -> list[str]:
+    """Every training run's scores and training columns, in the rows' order; or, given
+    ``retests``, every retest's scores (a run's time cap read from its training)."""
+    rows, trained = list(cfg.rows), retests is None
+    scored = runs if retests is None else retests
     extra = " | tested epoch | train min |" if trained else " |"
     lines = ["| run | seed | " + " | ".join(SCORES) + extra,
              "|---|---:|" + "---:|" * (len(SCORES) + 2 * trained)]
-    for (row, seed), run in sorted(runs.items(), key=lambda kv: (rows.index(kv[0][0]), kv[0][1])):
+    for (row, seed), run in sorted(scored.items(),
+                                   key=lambda kv: (rows.index(kv[0][0]), kv[0][1])):
         m = run.metrics
-        capped = " (time cap)" if m.get("time_limit_reached") else ""
+        capped = " (time cap)" if runs[row, seed].metrics.get("time_limit_reached") else ""
         cells = " | ".join(f"{m[k] * 100:.1f}" for k in SCORES)
         if trained:
             cells += (f" | {m.get('tested_epoch', float('nan')):.0f}"
@@ -369,10 +375,10 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
                                    or "the defaults")
         + ("" if generator_known else
            f" (not checked: the data was there before the study, without its {GENERATED_BY})"),
-        f"- The unfinished training runs are started {cfg.side_by_side} at a time at one thread "
-        "each, a seed's pair together when the study starts from scratch; one-thread training "
-        "is deterministic on one machine type, so which runs share the machine changes only "
-        "the time", "",
+        f"- The unfinished training runs (then the retests) are started {cfg.side_by_side} at a "
+        "time at one thread each, in the order of the commands below; one-thread training is "
+        "deterministic on one machine type, so which runs share the machine changes only their "
+        "time", "",
         "Commands:", "", "```bash", *commands, "```", ""]
     # in percent before any mean, so that the tables and the targets round the same numbers
     ap = {key: run.metrics["AP"] * 100 for key, run in runs.items()}
@@ -382,14 +388,13 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
         lines += [f"Test AP with {cfg.retest_name} (each run's selected checkpoint tested again "
                   "by the `eval.py` commands above; the targets read these):", "",
                   *seed_table(cfg, retest_ap, base), ""]
-        if base is not None:
-            lines += ["Targets, on these tests:", "", *target_lines(cfg, retest_ap, base), ""]
+        if base is not None and (targets := target_lines(cfg, retest_ap, base)):
+            lines += ["Targets, on these tests:", "", *targets, ""]
         lines += ["Test AP of train.py's own test (one pass of each pair):", ""]
     lines += [*seed_table(cfg, ap, base), ""]
-    if base is not None and ap:
+    if base is not None and (targets := target_lines(cfg, ap, base)):
         lines += ["Targets, on train.py's test:" if retests is not None else
-                  "Targets, on the seeds with the runs they compare:", "",
-                  *target_lines(cfg, ap, base), ""]
+                  "Targets, on the seeds with the runs they compare:", "", *targets, ""]
     both = [s for s in seeds if all((r, s) in runs for r in rows)]
     if both:
         val_full, val_abl = (np.array([mean_val_ap(runs[r, s].path, cfg.val_from_epoch)
@@ -399,11 +404,11 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
                   "consensus acts from there; every epoch's network, so no checkpoint "
                   f"selection; a second view, not a target): {val_detail}", ""]
     lines += ["Every run (test split, the checkpoint selected by validation AP):", "",
-              *run_table(cfg, runs, baseline, trained=True)]
+              *run_table(cfg, runs, baseline)]
     if retests:
         lines += ["", f"Every retest (test split, the same checkpoint, {cfg.retest_name}; "
                   f"{cfg.baseline_name} as tested once):", "",
-                  *run_table(cfg, retests, baseline, trained=False)]
+                  *run_table(cfg, runs, baseline, retests)]
     resumed_runs = [run.path.name for run in runs.values() if was_resumed(run)]
     if resumed_runs:
         lines += ["", "Resumed from the last checkpoint of a killed start (`ckpt_path=last` "
@@ -411,11 +416,93 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
                   + ", ".join(sorted(resumed_runs))]
     missing = [f"{r}_s{s}" for s in seeds for r in rows if (r, s) not in runs]
     if retests is not None:
-        missing += [f"{r}_s{s}/{RETEST_DIR}" for s in seeds for r in rows
+        missing += [f"{r}_s{s}/{cfg.retest_dir}" for s in seeds for r in rows
                     if (r, s) in runs and (r, s) not in retests]
     if missing or not baseline:
         lines += ["", "Not finished: " + ", ".join(missing + ([] if baseline else ["baseline"]))]
     return "\n".join(lines) + "\n"
+
+
+def study_plan(cfg: DictConfig, root: Path, out: Path) -> list[tuple[tuple, list[str]]]:
+    """(key, command) of the generation, each (row, seed)'s training run, and the baseline."""
+    return [(("generate",), generate_command(cfg, root)),
+            *(((row, seed), train_command(cfg, row, seed, root, out))
+              for seed in cfg.seeds for row in cfg.rows),
+            (("baseline",), baseline_command(cfg, root, out))]
+
+
+def retest_plan(cfg: DictConfig, root: Path, training: Sequence[tuple[tuple, list[str]]],
+                epochs: dict[tuple[str, int], int | None]) -> list[tuple[tuple, list[str]]]:
+    """(key, command) of the retest of each training run in ``epochs`` (its tested epoch, or
+    None for a placeholder), none without a ``retest`` config."""
+    return [(key, retest_command(cfg, *key, root, run_dir_of(c), epochs[key]))
+            for key, c in training if cfg.get("retest") and key in epochs]
+
+
+def tested_epochs(training: Sequence[tuple[tuple, list[str]]]) -> dict[tuple[str, int], int]:
+    return {key: int(run.metrics["tested_epoch"]) for key, c in training if (run := finished(c))}
+
+
+@contextmanager
+def study_lock(out: Path) -> Iterator[None]:
+    """Hold ``out/scale_study.lock`` while a study runs into ``out``: the default study and
+    its retest variant share run folders, and two studies training into one folder would
+    corrupt it. A lock whose process is gone (a killed study) is taken over."""
+    lock = out / "scale_study.lock"
+    while True:
+        try:
+            handle = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            break
+        except FileExistsError:
+            holder = lock.read_text().strip()
+            if holder.isdigit() and Path(f"/proc/{holder}").exists():
+                raise RuntimeError(f"{lock}: the scale study of process {holder} is running "
+                                   f"into {out}; wait for it to end") from None
+            lock.unlink(missing_ok=True)
+    os.write(handle, str(os.getpid()).encode())
+    os.close(handle)
+    try:
+        yield
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+def run_study(cfg: DictConfig, configs: Sequence[Path], root: Path, out: Path, doc: Path,
+              command_line: str) -> str:
+    """Generate the data if missing, train the unfinished runs, test the baseline, retest,
+    and write the document (returned); raises at the end if a run failed."""
+    plan = study_plan(cfg, root, out)
+    training = plan[1:-1]
+    # a retest folder of another command is refused now, not after hours of training
+    for _, command in retest_plan(cfg, root, training, tested_epochs(training)):
+        finished(command, recorded=True)
+    if not (root / "mbs-sapien" / "meta.json").is_file():
+        subprocess.run([sys.executable, *plan[0][1]], cwd=PROJECT_ROOT, check=True)
+        (root / "mbs-sapien" / GENERATED_BY).write_text(json.dumps(generator_record(cfg)) + "\n")
+    known = check_data(root, cfg)
+    failed = run_in_groups([resumed(c) for _, c in training if finished(c) is None], out,
+                           cfg.side_by_side)
+    if finished(plan[-1][1]) is None:
+        failed += run_all([plan[-1][1]], out)
+    runs = {key: run for key, c in training if (run := finished(c))}
+    commands = [shown(c) for _, c in plan]
+    retests = None
+    if cfg.get("retest"):
+        planned = retest_plan(cfg, root, training, tested_epochs(training))
+        todo = [c for _, c in planned if finished(c, recorded=True) is None]
+        lost = [c for c in todo if not checkpoint_of(c).is_file()]
+        failed += [f"{checkpoint_of(c)} (no checkpoint to retest)" for c in lost]
+        failed += run_in_groups([c for c in todo if c not in lost], out, cfg.side_by_side)
+        retests = {key: run for key, c in planned if (run := finished(c, recorded=True))}
+        commands += [shown(c) for _, c in planned]
+    text = document(cfg, runs, finished(plan[-1][1]), commands, command_line, configs, known,
+                    retests)
+    doc.parent.mkdir(parents=True, exist_ok=True)
+    doc.write_text(text)
+    print(text)
+    if failed:
+        raise RuntimeError(f"runs failed (the document lists the others), see {', '.join(failed)}")
+    return text
 
 
 def main(argv: Sequence[str] | None = None) -> str:
@@ -432,51 +519,17 @@ def main(argv: Sequence[str] | None = None) -> str:
     if args.seeds:
         cfg.seeds = args.seeds
     root, out = Path(args.root or cfg.data.root).resolve(), Path(args.out or cfg.out).resolve()
-    plan = [(("generate",), generate_command(cfg, root))]
-    plan += [((row, seed), train_command(cfg, row, seed, root, out))
-             for seed in cfg.seeds for row in cfg.rows]
-    plan.append((("baseline",), baseline_command(cfg, root, out)))
-    training = plan[1:-1]
-
-    def retest_plan(epochs: dict[tuple[str, int], int | None]) -> list[tuple[tuple, list[str]]]:
-        return [(key, retest_command(cfg, *key, root, run_dir_of(c), epochs.get(key)))
-                for key, c in training if cfg.retest and key in epochs]
-
-    shown_plan = [c for _, c in plan] + [c for _, c in retest_plan(dict.fromkeys(
-        key for key, _ in training))]
     if args.dry_run:
-        text = "\n".join(shown(c) for c in shown_plan)
+        plan = study_plan(cfg, root, out)
+        retests = retest_plan(cfg, root, plan[1:-1], {key: None for key, _ in plan[1:-1]})
+        text = "\n".join(shown(c) for _, c in [*plan, *retests])
         print(text)
         return text
-    out.mkdir(parents=True, exist_ok=True)
-    if not (root / "mbs-sapien" / "meta.json").is_file():
-        subprocess.run([sys.executable, *plan[0][1]], cwd=PROJECT_ROOT, check=True)
-        (root / "mbs-sapien" / GENERATED_BY).write_text(json.dumps(generator_record(cfg)) + "\n")
-    known = check_data(root, cfg)
-    failed = run_in_groups([resumed(c) for _, c in training if finished(c) is None], out,
-                           cfg.side_by_side)
-    if finished(plan[-1][1]) is None:
-        failed += run_all([plan[-1][1]], out)
-    runs = {key: run for key, c in training if (run := finished(c))}
-    retests = None
-    commands = [shown(c) for _, c in plan]
-    if cfg.retest:
-        planned = retest_plan({key: int(run.metrics["tested_epoch"]) for key, run in runs.items()})
-        failed += run_in_groups([c for _, c in planned if finished(c) is None], out,
-                                cfg.side_by_side)
-        retests = {key: run for key, c in planned if (run := finished(c))}
-        commands += [shown(c) for _, c in planned]
     command_line = "python scripts/scale_study.py " + " ".join(
         shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
-    text = document(cfg, runs, finished(plan[-1][1]), commands, command_line.strip(),
-                    configs, known, retests)
-    doc = Path(args.doc or cfg.doc)
-    doc.parent.mkdir(parents=True, exist_ok=True)
-    doc.write_text(text)
-    print(text)
-    if failed:
-        raise RuntimeError(f"runs failed (the document lists the others), see {', '.join(failed)}")
-    return text
+    out.mkdir(parents=True, exist_ok=True)
+    with study_lock(out):
+        return run_study(cfg, configs, root, out, Path(args.doc or cfg.doc), command_line.strip())
 
 
 if __name__ == "__main__":

@@ -334,7 +334,7 @@ def test_a_retest_study_tests_each_selected_checkpoint_again_and_judges_on_it(tm
     retests = [line for line in dry if "eval.py experiment=demo" in line]
     assert len(retests) == 4 and all("model.module.eval_rotations=8" in line for line in retests)
     assert retests[0].endswith(f"ckpt_path={out}/full_s15/checkpoints/epoch_NNN.ckpt "
-                               f"hydra.run.dir={out}/full_s15/retest")
+                               f"hydra.run.dir={out}/full_s15/retest_rotations8")
     fake_data(data)
     fake_run(out / "baseline", 0.231)
     for name, ap, epoch in [("full_s15", 0.424, 6), ("abl_s15", 0.45, 8), ("full_s16", 0.43, 5),
@@ -342,46 +342,77 @@ def test_a_retest_study_tests_each_selected_checkpoint_again_and_judges_on_it(tm
         fake_run(out / name, ap, epoch)
         (out / name / "checkpoints").mkdir()
         (out / name / "checkpoints" / f"epoch_{epoch:03d}.ckpt").write_bytes(b"")
-    (out / "abl_s16" / "checkpoints" / "epoch_003.ckpt").unlink()
-    launched = []
-    monkeypatch.setattr(script, "run_all", lambda commands, out: launched.extend(commands) or [])
-    monkeypatch.setattr(script, "machine", lambda: "test machine")
-    with pytest.raises(FileNotFoundError, match="abl_s16: tested epoch 3, but no epoch_003.ckpt"):
-        script.main(args)
-    (out / "abl_s16" / "checkpoints" / "epoch_003.ckpt").write_bytes(b"")
+    lost = out / "abl_s16" / "checkpoints" / "epoch_003.ckpt"
+    lost.unlink()
     retested = {"full_s15": 0.452, "abl_s15": 0.46, "full_s16": 0.445}
+    groups = []
 
     def fake_retests(commands, out):
+        groups.append([script.run_dir_of(c).parent.name for c in commands])
         for command in commands:
             run_dir = script.run_dir_of(command)
-            if run_dir.parent.name in retested:  # abl_s16's retest fails
-                fake_run(run_dir, retested[run_dir.parent.name], overrides=command[1:-1])
-        return [f"{len(commands)} ran"]
+            fake_run(run_dir, retested[run_dir.parent.name], overrides=command[1:-1])
+        return []
 
     monkeypatch.setattr(script, "run_all", fake_retests)
-    with pytest.raises(RuntimeError, match="runs failed"):
+    monkeypatch.setattr(script, "machine", lambda: "test machine")
+    # the run whose tested checkpoint is gone is named; the others are retested, two at a time
+    with pytest.raises(RuntimeError, match=f"runs failed .*{lost} \\(no checkpoint to retest"):
         script.main(args)
+    assert groups == [["full_s15", "abl_s15"], ["full_s16"]]
     text = doc.read_text()
-    # the retests in two groups of two, each of its run's tested checkpoint
     assert text.count("eval.py experiment=demo") == 4
-    assert f"ckpt_path={out}/full_s16/checkpoints/epoch_005.ckpt model" not in text
     assert (f"seed=16 extras.num_threads=1 logger=csv model.module.eval_rotations=8 "
             f"ckpt_path={out}/full_s16/checkpoints/epoch_005.ckpt "
-            f"hydra.run.dir={out}/full_s16/retest") in text
+            f"hydra.run.dir={out}/full_s16/retest_rotations8") in text
     ensemble, single = text.split("Test AP of train.py's own test")
     assert "| 15 | 45.2 | 46.0 | 23.1 |\n| 16 | 44.5 | missing | 23.1 |" in ensemble
     assert "20 AP above DBSCAN: **holds** (mean 44.9 against 43.1; per seed 2 of 2)" in ensemble
-    assert "above no consensus (model=abl_flow_both): **inconclusive** (mean 45.2 against " \
-           "46.0; ahead for 0 of 2" not in ensemble
     assert "**inconclusive** (mean 45.2 against 46.0; ahead for 0 of 1 seeds" in ensemble
     assert "| 16 | 43.0 | 41.0 | 23.1 |" in single
     assert "20 AP above DBSCAN: **does not hold** (mean 42.7 against 43.1; per seed 0 of 2)" \
         in single
-    assert "| the rotation ensemble (8 passes)" not in text
     assert "| full model (experiment=demo) | 16 | 44.5 | 40.0 |" in text.split("Every retest")[1]
-    assert text.rstrip().endswith("Not finished: abl_s16/retest")
-    # a rerun keeps the finished retests and redoes only the failed one
-    launched.clear()
-    monkeypatch.setattr(script, "run_all", lambda commands, out: launched.extend(commands) or [])
-    script.main(args)
-    assert [script.run_dir_of(c) for c in launched] == [out / "abl_s16" / "retest"]
+    assert text.rstrip().endswith("Not finished: abl_s16/retest_rotations8")
+    # a rerun keeps the finished retests and does the one whose checkpoint is back
+    lost.write_bytes(b"")
+    retested["abl_s16"] = 0.42
+    groups.clear()
+    assert "Not finished" not in script.main(args)
+    assert groups == [["abl_s16"]]
+    # a retest folder that is not this study's is refused before any training starts
+    (out / "full_s16" / "metrics.json").unlink()  # a training run left to do
+    shutil.rmtree(out / "full_s15" / "retest_rotations8")
+    fake_run(out / "full_s15" / "retest_rotations8", 0.99)
+    groups.clear()
+    with pytest.raises(ValueError, match="retest_rotations8 holds metrics.json without "
+                                         ".hydra/overrides.yaml"):
+        script.main(args)
+    assert groups == [] and not (out / "scale_study.lock").exists()
+
+
+def test_a_second_study_into_the_same_folder_is_refused_while_one_runs(tmp_path):
+    script = load_script("scale_study")
+    out = tmp_path / "runs"
+    out.mkdir()
+    with script.study_lock(out), pytest.raises(RuntimeError, match=f"the scale study of process "
+                                                                   f"{script.os.getpid()}"):
+        with script.study_lock(out):
+            pass
+    # a killed study's lock (its process gone) is taken over
+    (out / "scale_study.lock").write_text("999999999")
+    with script.study_lock(out):
+        assert (out / "scale_study.lock").read_text() == str(script.os.getpid())
+    assert not (out / "scale_study.lock").exists()
+
+
+def test_groups_of_side_by_side_runs_keep_the_plan_order(tmp_path, monkeypatch):
+    script = load_script("scale_study")
+    calls = []
+    monkeypatch.setattr(script, "run_all", lambda commands, out: calls.append(commands) or
+                        [f"log of {commands[-1]}"])
+    assert script.run_in_groups(list("abcde"), tmp_path, 2) == ["log of b", "log of d",
+                                                                 "log of e"]
+    assert calls == [["a", "b"], ["c", "d"], ["e"]]
+    with pytest.raises(ValueError, match="side_by_side must be at least 1, got 0"):
+        script.run_in_groups(["a"], tmp_path, 0)

@@ -38,7 +38,8 @@ confidence: 0.95
 # the epoch the consensus starts (callbacks.consensus_reweighting.warmup_epochs)
 val_from_epoch: 2
 # overrides of a second test of every finished training run: eval.py on its selected
-# checkpoint, into <run>/retest, that the targets then read (null: none; e.g.
+# checkpoint, into <run>/<retest_dir>, that the targets then read (null: none; e.g.
 # articulated300_ensemble.yaml), and how the document names it
 retest: null
+retest_dir: null
 retest_name: null

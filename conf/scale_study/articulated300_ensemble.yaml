@@ -10,5 +10,6 @@
 base: articulated300.yaml
 title: The unsupervised training at 300 scenes, tested with the rotation ensemble
 doc: docs/results_300_ensemble.md
+retest_dir: retest_rotations8
 retest: [extras.num_threads=1, logger=csv, model.module.eval_rotations=8]
 retest_name: the rotation ensemble (8 passes)
