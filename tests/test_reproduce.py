@@ -405,3 +405,39 @@ def test_read_columns_lets_each_csv_version_replace_the_older_from_its_first_epo
     series = read_columns(tmp_path, ["val/AP", "test/AP"])
     assert series["val/AP"] == [(0, 0.3), (1, 0.31), (2, 0.92), (3, 0.93)]
     assert series["test/AP"] == [(0, 0.7)]
+
+
+@pytest.mark.slow
+def test_a_killed_training_run_resumes_from_its_last_checkpoint(smoke, capsys):
+    """A study killed after a training run's last checkpoint, before its test, goes on from
+    that checkpoint; a folder left by another plan's start is cleared instead."""
+    # the full model's first seed in Table 2 (run folders are <dataset>/<row>/seed<seed>)
+    run_dir = sorted(smoke["out"].glob("articulated/ours_unsup/seed*"))[0]
+    assert json.loads((run_dir / "job.json").read_text())["kind"] == "train"
+    assert (run_dir / "checkpoints" / "last.ckpt").is_file()
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    rerun = [*smoke["argv"], "--only", "table2"]
+
+    def kill() -> None:  # what a killed study leaves: the checkpoints, no metrics or record
+        (run_dir / "metrics.json").unlink()
+        (run_dir / "job.json").unlink()
+
+    kill()
+    assert reproduce(rerun) == 0
+    assert "(resumed from its last checkpoint)" in capsys.readouterr().out
+    record = json.loads((run_dir / "job.json").read_text())
+    assert record["resumed"] and record["command"].endswith(f"ckpt_path=last "
+                                                            f"hydra.run.dir={run_dir}")
+    resumed = json.loads((run_dir / "metrics.json").read_text())
+    assert {k: v for k, v in resumed.items() if k != "train_seconds"} == \
+        {k: v for k, v in metrics.items() if k != "train_seconds"}
+    assert len(list(run_dir.glob("csv/version_*"))) == 2  # the first start's log is kept
+    assert "resumed from the last checkpoint of a killed start" in smoke["doc"].read_text()
+    # the start of another plan (here another seed) is not continued
+    kill()
+    recorded = run_dir / ".hydra" / "overrides.yaml"
+    recorded.write_text(recorded.read_text().replace("seed=", "seed=9"))
+    assert reproduce(rerun) == 0
+    assert "(resumed" not in capsys.readouterr().out
+    assert not json.loads((run_dir / "job.json").read_text())["resumed"]
+    assert len(list(run_dir.glob("csv/version_*"))) == 1

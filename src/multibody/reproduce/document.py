@@ -52,18 +52,26 @@ class Results:
         return aggregate(runs)[0] if runs else None
 
     def seconds(self, dataset: str, row: str) -> float | None:
-        """Mean wall seconds per finished run of a row (from ``job.json``)."""
-        times = [read_job_record(j.run_dir).get("seconds") for j in self.runs(dataset, row)]
-        times = [t for t in times if t is not None]
+        """Mean wall seconds per finished run of a row (from ``job.json``), over the runs not
+        resumed (whose seconds count from the resume only)."""
+        records = [read_job_record(j.run_dir) for j in self.runs(dataset, row)]
+        times = [r["seconds"] for r in records if "seconds" in r and not r.get("resumed")]
         return float(np.mean(times)) if times else None
 
     def first(self, dataset: str, row: str) -> Job | None:
         runs = self.runs(dataset, row)
         return runs[0] if runs else None
 
+    def done_records(self) -> list[dict]:
+        """``job.json`` of every finished run, once each."""
+        done = {j.run_dir for jobs in self.groups.values() for j in jobs if j.is_done()}
+        return [read_job_record(d) for d in sorted(done)]
+
     def total_seconds(self) -> float:
-        done = {j.run_dir: j for jobs in self.groups.values() for j in jobs if j.is_done()}
-        return sum(read_job_record(d).get("seconds", 0.0) for d in done)
+        return sum(r.get("seconds", 0.0) for r in self.done_records())
+
+    def resumed_runs(self) -> int:
+        return sum(bool(r.get("resumed")) for r in self.done_records())
 
     def failed(self) -> list[Job]:
         return [j for jobs in self.groups.values() for j in jobs
@@ -423,7 +431,10 @@ class Writer:
             "model, the no-consensus ablation and DBSCAN is generated into "
             "[results_300.md](results_300.md) by `python scripts/scale_study.py`.", "",
             f"- Machine: {machine()}",
-            f"- Wall time of all runs: {self.res.total_seconds() / 60:.1f} min",
+            f"- Wall time of all runs: {self.res.total_seconds() / 60:.1f} min"
+            + (f" ({resumed} resumed from the last checkpoint of a killed start, counted from "
+               "the resume and left out of the s/run columns)"
+               if (resumed := self.res.resumed_runs()) else ""),
             f"- Seeds: {self.seeds} per Table 2 learned row, {self.cfg.other_seeds} per other "
             f"learned row, starting at {self.cfg.seed}; mean ± sample std over seeds",
             f"- Training budget (and tested checkpoint) per run: {self.budgets()}",

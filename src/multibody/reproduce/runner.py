@@ -5,7 +5,9 @@ Each job composes ``conf/train.yaml`` or ``conf/eval.yaml`` with its overrides (
 runs the pipeline and records ``job.json`` (command, wall seconds, finish time). One process
 for the whole study saves the ~10 s interpreter and import start-up of each of its dozens of
 runs. A job whose ``metrics.json`` exists is skipped, so an interrupted study resumes; an
-unfinished run directory is cleared and its job run again from the start.
+unfinished training run continues from its last checkpoint (``ckpt_path=last``, as train.py's
+crash recovery: docs/reliability.md) when its folder holds a start of the same job, and any
+other unfinished run directory is cleared and its job run again from the start.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from multibody.config import PROJECT_ROOT, compose_run
 from multibody.export import resolve_checkpoint
-from multibody.reproduce.study import Job, jobs_to_run
+from multibody.reproduce.study import RESUME, Job, jobs_to_run
 from multibody.training.pipeline import run_eval, run_train, write_metrics
 
 log = logging.getLogger(__name__)
@@ -63,13 +65,17 @@ def option_values(options: Sequence[str]) -> dict[str, str]:
     return values
 
 
-def run_job(job: Job) -> str:
-    """Run one job into its (fresh) run directory; returns the command it ran."""
-    if job.run_dir.exists():
-        shutil.rmtree(job.run_dir)
-    job.run_dir.mkdir(parents=True)
+def run_job(job: Job, resume: bool = False) -> str:
+    """Run one job into its (fresh) run directory, or, with ``resume`` (a training job that
+    :meth:`Job.resumable`), on from the last checkpoint in it; returns the command it ran."""
+    if resume:
+        (job.run_dir / "failed.txt").unlink(missing_ok=True)
+    else:
+        if job.run_dir.exists():
+            shutil.rmtree(job.run_dir)
+        job.run_dir.mkdir(parents=True)
     if job.kind in ("train", "eval"):
-        overrides = list(job.overrides)
+        overrides = list(job.overrides) + ([RESUME] if resume else [])
         checkpoint = None
         if job.checkpoint_of is not None:
             checkpoint = resolve_checkpoint(job.checkpoint_of, "tested")
@@ -77,7 +83,7 @@ def run_job(job: Job) -> str:
         cfg = compose_run(job.kind, overrides, job.run_dir)
         save_hydra_files(cfg, overrides, job.run_dir)
         (run_train if job.kind == "train" else run_eval)(cfg)
-        return job.command(checkpoint)
+        return job.command(checkpoint, resume)
     if job.kind == "motion_probe":
         from multibody.reproduce.motion_probe import main as probe
 
@@ -98,10 +104,12 @@ def run_jobs(jobs: Sequence[Job], printer: Callable[[str], None] = print) -> lis
     todo = jobs_to_run(jobs)
     printer(f"{len(jobs) - len(todo)} of {len(jobs)} runs already done; running {len(todo)}")
     for i, job in enumerate(todo, 1):
-        printer(f"[{i}/{len(todo)}] {job.kind} {job.dataset} {job.row} seed {job.seed}")
+        resume = job.resumable()
+        printer(f"[{i}/{len(todo)}] {job.kind} {job.dataset} {job.row} seed {job.seed}"
+                + " (resumed from its last checkpoint)" * resume)
         start = time.perf_counter()
         try:
-            command = run_job(job)
+            command = run_job(job, resume)
         except Exception:  # noqa: BLE001 -- one broken row must not lose the others
             text = traceback.format_exc()
             (job.run_dir / "failed.txt").write_text(text)
@@ -110,7 +118,9 @@ def run_jobs(jobs: Sequence[Job], printer: Callable[[str], None] = print) -> lis
             failed.append(job)
             continue
         seconds = time.perf_counter() - start
+        # a resumed run's seconds count from the resume
         record = {"kind": job.kind, "command": command, "plan": job.command(), "seconds": seconds,
+                  "resumed": resume,
                   "finished": datetime.now(timezone.utc).isoformat(timespec="seconds")}
         (job.run_dir / "job.json").write_text(json.dumps(record, indent=2))
         printer(f"  done in {seconds:.0f} s")

@@ -32,6 +32,8 @@ ENTRY_POINTS = {
     "motion_probe": "python -m multibody.reproduce.motion_probe",
     "complexity": "python benchmarks/complexity.py",
 }
+#: what a training job resumed from its folder's last checkpoint adds to its overrides
+RESUME = "ckpt_path=last"
 
 
 @dataclass(frozen=True)
@@ -56,10 +58,13 @@ class Job:
         if self.kind not in KINDS:
             raise ValueError(f"job kind must be one of {KINDS}, got {self.kind!r}")
 
-    def command(self, checkpoint: str | Path | None = None) -> str:
+    def command(self, checkpoint: str | Path | None = None, resume: bool = False) -> str:
         """The shell command that runs this job on its own (``checkpoint``: the resolved
-        ``ckpt_path``, else a placeholder naming the run whose tested checkpoint it is)."""
+        ``ckpt_path``, else a placeholder naming the run whose tested checkpoint it is;
+        ``resume``: a training run continued from its folder's last checkpoint)."""
         args = list(self.overrides)
+        if resume:
+            args.append(RESUME)
         if self.checkpoint_of is not None:
             args.append(f"ckpt_path={checkpoint or f'<tested checkpoint of {self.checkpoint_of}>'}")
         if self.kind in ("train", "eval"):
@@ -69,6 +74,21 @@ class Job:
         else:  # complexity.py prints its counts (the study stores them in run_dir)
             args = list(self.options)
         return " ".join([ENTRY_POINTS[self.kind], *(shlex.quote(a) for a in args)])
+
+    def resumable(self) -> bool:
+        """Whether the folder holds a killed start of this training job: a last checkpoint
+        and recorded overrides that are this job's (less a resume's ``ckpt_path=last``). A
+        start of another plan (other data, budget or seed) holds another network and flow
+        memory, so it is cleared and run from the start instead."""
+        if self.kind != "train" or not (self.run_dir / "checkpoints" / "last.ckpt").is_file():
+            return False
+        recorded = self.run_dir / ".hydra" / "overrides.yaml"
+        if not recorded.is_file():
+            return False
+        # unresolved: the overrides hold interpolations of the run's own config
+        overrides = OmegaConf.to_container(OmegaConf.load(recorded), resolve=False)
+        given = [str(o) for o in overrides if str(o) != RESUME]
+        return given == list(self.overrides)
 
     def is_done(self) -> bool:
         """Finished as planned now: ``metrics.json`` exists (written last, atomically) and
