@@ -4,6 +4,7 @@ cold-start flow once, and a document of the measured numbers with their commands
 
     .venv/bin/python scripts/scale_study.py [--config conf/scale_study/articulated300.yaml]
         [--root DATA_DIR] [--out RUN_DIR] [--seeds 15 16 17] [--doc DOC.md] [--dry-run]
+        [--no-train]
 
 The config names the data (and the generator options that make it), the runs, where they go
 (``out``) and the document (``doc``); a variant config (``base: articulated300.yaml``) names
@@ -468,9 +469,10 @@ def study_lock(out: Path) -> Iterator[None]:
 
 
 def run_study(cfg: DictConfig, configs: Sequence[Path], root: Path, out: Path, doc: Path,
-              command_line: str) -> str:
-    """Generate the data if missing, train the unfinished runs, test the baseline, retest,
-    and write the document (returned); raises at the end if a run failed."""
+              command_line: str, train: bool = True) -> str:
+    """Generate the data if missing, train the unfinished runs (unless not ``train``: the
+    document then names them as not finished), test the baseline, retest, and write the
+    document (returned); raises at the end if a run failed."""
     plan = study_plan(cfg, root, out)
     training = plan[1:-1]
     # a retest folder of another command is refused now, not after hours of training
@@ -480,8 +482,8 @@ def run_study(cfg: DictConfig, configs: Sequence[Path], root: Path, out: Path, d
         subprocess.run([sys.executable, *plan[0][1]], cwd=PROJECT_ROOT, check=True)
         (root / "mbs-sapien" / GENERATED_BY).write_text(json.dumps(generator_record(cfg)) + "\n")
     known = check_data(root, cfg)
-    failed = run_in_groups([resumed(c) for _, c in training if finished(c) is None], out,
-                           cfg.side_by_side)
+    failed = run_in_groups([resumed(c) for _, c in training if train and finished(c) is None],
+                           out, cfg.side_by_side)
     if finished(plan[-1][1]) is None:
         failed += run_all([plan[-1][1]], out)
     runs = {key: run for key, c in training if (run := finished(c))}
@@ -514,6 +516,8 @@ def main(argv: Sequence[str] | None = None) -> str:
     parser.add_argument("--seeds", type=int, nargs="+", help="default: the config's seeds")
     parser.add_argument("--doc", help="document to write (default: the config's doc)")
     parser.add_argument("--dry-run", action="store_true", help="print the commands only")
+    parser.add_argument("--no-train", action="store_true",
+                        help="start no training run: test, retest and report the finished ones")
     args = parser.parse_args(argv)
     cfg, configs = load_config(args.config)
     if args.seeds:
@@ -529,7 +533,8 @@ def main(argv: Sequence[str] | None = None) -> str:
         shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     out.mkdir(parents=True, exist_ok=True)
     with study_lock(out):
-        return run_study(cfg, configs, root, out, Path(args.doc or cfg.doc), command_line.strip())
+        return run_study(cfg, configs, root, out, Path(args.doc or cfg.doc), command_line.strip(),
+                         train=not args.no_train)
 
 
 if __name__ == "__main__":

@@ -374,12 +374,16 @@ def test_a_retest_study_tests_each_selected_checkpoint_again_and_judges_on_it(tm
         in single
     assert "| full model (experiment=demo) | 16 | 44.5 | 40.0 |" in text.split("Every retest")[1]
     assert text.rstrip().endswith("Not finished: abl_s16/retest_rotations8")
-    # a rerun keeps the finished retests and does the one whose checkpoint is back
+    # a rerun keeps the finished retests and does the one whose checkpoint is back; with
+    # --no-train, a training run left to do is named, not started
     lost.write_bytes(b"")
     retested["abl_s16"] = 0.42
+    shutil.move(out / "full_s16", tmp_path / "full_s16")
     groups.clear()
-    assert "Not finished" not in script.main(args)
+    assert script.main([*args, "--no-train"]).rstrip().endswith("Not finished: full_s16")
     assert groups == [["abl_s16"]]
+    shutil.move(tmp_path / "full_s16", out / "full_s16")
+    assert "Not finished" not in script.main(args)
     # a retest folder that is not this study's is refused before any training starts
     (out / "full_s16" / "metrics.json").unlink()  # a training run left to do
     shutil.rmtree(out / "full_s15" / "retest_rotations8")
