@@ -4,6 +4,7 @@ networks, one training step per row)."""
 
 from __future__ import annotations
 
+import csv
 import json
 import re
 from pathlib import Path
@@ -410,7 +411,7 @@ def test_read_columns_lets_each_csv_version_replace_the_older_from_its_first_epo
 @pytest.mark.slow
 def test_a_killed_training_run_resumes_from_its_last_checkpoint(smoke, capsys):
     """A study killed after a training run's last checkpoint, before its test, goes on from
-    that checkpoint; a folder left by another plan's start is cleared instead."""
+    that checkpoint; a folder left by a failed run, or by another plan or config, is cleared."""
     # the full model's first seed in Table 2 (run folders are <dataset>/<row>/seed<seed>)
     run_dir = sorted(smoke["out"].glob("articulated/ours_unsup/seed*"))[0]
     assert json.loads((run_dir / "job.json").read_text())["kind"] == "train"
@@ -422,22 +423,38 @@ def test_a_killed_training_run_resumes_from_its_last_checkpoint(smoke, capsys):
         (run_dir / "metrics.json").unlink()
         (run_dir / "job.json").unlink()
 
+    def resumed() -> bool:
+        assert reproduce(rerun) == 0
+        said = "(resumed from its last checkpoint)" in capsys.readouterr().out
+        assert json.loads((run_dir / "job.json").read_text())["resumed"] == said
+        return said
+
     kill()
-    assert reproduce(rerun) == 0
-    assert "(resumed from its last checkpoint)" in capsys.readouterr().out
+    assert resumed()
     record = json.loads((run_dir / "job.json").read_text())
-    assert record["resumed"] and record["command"].endswith(f"ckpt_path=last "
-                                                            f"hydra.run.dir={run_dir}")
-    resumed = json.loads((run_dir / "metrics.json").read_text())
-    assert {k: v for k, v in resumed.items() if k != "train_seconds"} == \
+    assert record["command"].endswith(f"ckpt_path=last hydra.run.dir={run_dir}")
+    after = json.loads((run_dir / "metrics.json").read_text())
+    assert {k: v for k, v in after.items() if k != "train_seconds"} == \
         {k: v for k, v in metrics.items() if k != "train_seconds"}
-    assert len(list(run_dir.glob("csv/version_*"))) == 2  # the first start's log is kept
-    assert "resumed from the last checkpoint of a killed start" in smoke["doc"].read_text()
-    # the start of another plan (here another seed) is not continued
+    # the first start's log is kept, and the resumed start trained nothing more: its one step
+    # was done before the kill
+    assert len(list(run_dir.glob("csv/version_*"))) == 2
+    with (run_dir / "csv" / "version_1" / "metrics.csv").open() as handle:
+        logged = list(csv.DictReader(handle))
+    assert logged and not any(v for row in logged for k, v in row.items()
+                              if k.startswith(("train/", "val/")))
+    text = smoke["doc"].read_text()
+    assert "1 resumed from the last checkpoint of a killed start" in text
+    # the runs that are not a killed start of this job now are started afresh
+    kill()
+    (run_dir / "failed.txt").write_text("Traceback: a run that raised\n")
+    assert not resumed() and len(list(run_dir.glob("csv/version_*"))) == 1
+    assert not (run_dir / "failed.txt").exists()
+    kill()
+    recorded = run_dir / ".hydra" / "config.yaml"
+    recorded.write_text(recorded.read_text().replace("seed: ", "seed: 9"))  # configs edited
+    assert not resumed()
     kill()
     recorded = run_dir / ".hydra" / "overrides.yaml"
-    recorded.write_text(recorded.read_text().replace("seed=", "seed=9"))
-    assert reproduce(rerun) == 0
-    assert "(resumed" not in capsys.readouterr().out
-    assert not json.loads((run_dir / "job.json").read_text())["resumed"]
-    assert len(list(run_dir.glob("csv/version_*"))) == 1
+    recorded.write_text(recorded.read_text().replace("seed=", "seed=9"))  # another plan
+    assert not resumed()

@@ -69,7 +69,9 @@ def run_job(job: Job, resume: bool = False) -> str:
     """Run one job into its (fresh) run directory, or, with ``resume`` (a training job that
     :meth:`Job.resumable`), on from the last checkpoint in it; returns the command it ran."""
     if resume:
-        (job.run_dir / "failed.txt").unlink(missing_ok=True)
+        # what the killed start may have left of an earlier finish of the job
+        for name in ("job.json", "metrics.json", "pr_curve.json"):
+            (job.run_dir / name).unlink(missing_ok=True)
     else:
         if job.run_dir.exists():
             shutil.rmtree(job.run_dir)

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import yaml
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from multibody import config
@@ -76,19 +77,30 @@ class Job:
         return " ".join([ENTRY_POINTS[self.kind], *(shlex.quote(a) for a in args)])
 
     def resumable(self) -> bool:
-        """Whether the folder holds a killed start of this training job: a last checkpoint
-        and recorded overrides that are this job's (less a resume's ``ckpt_path=last``). A
-        start of another plan (other data, budget or seed) holds another network and flow
-        memory, so it is cleared and run from the start instead."""
-        if self.kind != "train" or not (self.run_dir / "checkpoints" / "last.ckpt").is_file():
+        """Whether the folder holds a killed start of this training job: a last checkpoint,
+        no ``failed.txt`` (a run that raised is started afresh: the fix that follows a
+        failure must not continue the failing run's checkpoint), and the recorded overrides
+        (less a resume's ``ckpt_path=last``) and composed config of this job now. A start of
+        another plan, or of configs edited since, holds another network and flow memory, so
+        it is cleared and run from the start instead."""
+        folder = self.run_dir / ".hydra"
+        if (self.kind != "train" or not (self.run_dir / "checkpoints" / "last.ckpt").is_file()
+                or (self.run_dir / "failed.txt").exists()):
             return False
-        recorded = self.run_dir / ".hydra" / "overrides.yaml"
-        if not recorded.is_file():
+        try:
+            # unresolved: the files hold interpolations of the run's own config
+            recorded = OmegaConf.to_container(OmegaConf.load(folder / "overrides.yaml"),
+                                              resolve=False)
+            recorded_config = OmegaConf.load(folder / "config.yaml")
+        except (OSError, yaml.YAMLError):  # missing, or a write that the kill cut short
             return False
-        # unresolved: the overrides hold interpolations of the run's own config
-        overrides = OmegaConf.to_container(OmegaConf.load(recorded), resolve=False)
-        given = [str(o) for o in overrides if str(o) != RESUME]
-        return given == list(self.overrides)
+        if [str(o) for o in recorded if str(o) != RESUME] != list(self.overrides):
+            return False
+        now = config.compose_run(self.kind, self.overrides, self.run_dir)
+        task = OmegaConf.masked_copy(now, [k for k in now if k not in ("hydra", "ckpt_path")])
+        recorded_config.pop("ckpt_path", None)
+        return (OmegaConf.to_container(task, resolve=False)
+                == OmegaConf.to_container(recorded_config, resolve=False))
 
     def is_done(self) -> bool:
         """Finished as planned now: ``metrics.json`` exists (written last, atomically) and
