@@ -98,13 +98,19 @@ def pct(x: float | None) -> str:
 
 # ----------------------------------------------------------------------------- context
 def machine() -> str:
-    """CPU model, core count, memory, OS and torch version of this machine."""
+    """CPU model (with its family and model numbers: one model name can cover CPU generations
+    whose float kernels differ, so that one-thread training repeats only within one), core
+    count, memory, OS and torch version of this machine."""
     model = platform.processor() or "unknown CPU"
     cpuinfo = Path("/proc/cpuinfo")
     if cpuinfo.is_file():
-        names = [ln.split(":", 1)[1].strip() for ln in cpuinfo.read_text().splitlines()
-                 if ln.startswith("model name")]
-        model = names[0] if names else model
+        fields: dict[str, str] = {}
+        for line in cpuinfo.read_text().splitlines():
+            key, _, value = line.partition(":")
+            fields.setdefault(key.strip(), value.strip())
+        model = fields.get("model name", model)
+        if "cpu family" in fields and "model" in fields:
+            model += f" (family {fields['cpu family']}, model {fields['model']})"
     memory = ""
     meminfo = Path("/proc/meminfo")
     if meminfo.is_file():
