@@ -470,4 +470,6 @@ def test_machine_names_the_cpu_family_and_model():
         pytest.skip("no /proc/cpuinfo with a cpu family on this machine")
     family = next(line.split(":")[1].strip() for line in cpuinfo.read_text().splitlines()
                   if line.startswith("cpu family"))
-    assert f"(family {family}, model " in machine()
+    text = machine()
+    assert f"(family {family}, model " in text
+    assert "torch 2.13.0" in text and ", numpy 2." in text and ", lightning 2." in text

@@ -14,6 +14,7 @@ import platform
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from datetime import datetime, timezone
+from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -97,10 +98,14 @@ def pct(x: float | None) -> str:
 
 
 # ----------------------------------------------------------------------------- context
+#: the numerical packages whose versions the documents name beside torch's
+UNPINNED_NUMERICS = ("numpy", "scipy", "lightning", "scikit-learn")
+
+
 def machine() -> str:
     """CPU model (with its family and model numbers: one model name can cover CPU generations
     whose float kernels differ, so that one-thread training repeats only within one), core
-    count, memory, OS and torch version of this machine."""
+    count, memory, OS, and the versions of torch and of the unpinned numerical packages."""
     model = platform.processor() or "unknown CPU"
     cpuinfo = Path("/proc/cpuinfo")
     if cpuinfo.is_file():
@@ -117,8 +122,10 @@ def machine() -> str:
         kib = int(meminfo.read_text().split()[1])
         memory = f", {kib / 2**20:.0f} GiB RAM"
     gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "no GPU"
+    # only torch is pinned: another build of these changes the float results too
+    packages = ", ".join(f"{name} {metadata.version(name)}" for name in UNPINNED_NUMERICS)
     return (f"{model}, {os.cpu_count()} CPU cores{memory}, {gpu}; {platform.platform()}; "
-            f"Python {platform.python_version()}, torch {torch.__version__}")
+            f"Python {platform.python_version()}, torch {torch.__version__}, {packages}")
 
 
 def job_config(job: Job) -> DictConfig:
