@@ -9,14 +9,13 @@ cold-start flow once, and a document of the measured numbers with their commands
 The config names the data (and the generator options that make it), the runs, where they go
 (``out``) and the document (``doc``); a variant config (``base: articulated300.yaml``) names
 only what it changes, e.g. ``articulated300_outliers25.yaml``, the same study with 25 % gross
-outliers in the cold-start flow. Unfinished runs are started ``side_by_side`` at a time (a
-seed's pair together when the study starts from scratch). A run whose ``metrics.json`` exists
-is kept, so an interrupted study resumes; a run that a killed study left unfinished resumes
-from its last checkpoint (``ckpt_path=last``). A config with ``retest`` overrides tests each
-finished run's selected checkpoint a second time with them (``eval.py``, into
-``<run>/retest``; e.g. ``articulated300_ensemble.yaml``, the test-time rotation ensemble), and
-the targets read that test. The document lists the finished runs only and names the missing
-ones.
+outliers in the cold-start flow. Unfinished runs are started ``side_by_side`` at a time, in
+the order of the plan. A run whose ``metrics.json`` exists is kept, so an interrupted study
+resumes; a run that a killed study left unfinished resumes from its last checkpoint
+(``ckpt_path=last``). A config with ``retest`` overrides tests each finished run's selected
+checkpoint a second time with them (``eval.py``, into ``<run>/<retest_dir>``; e.g.
+``articulated300_ensemble.yaml``, the test-time rotation ensemble), and the targets read that
+test. The document lists the finished runs only and names the missing ones.
 """
 
 from __future__ import annotations
@@ -440,8 +439,12 @@ def retest_plan(cfg: DictConfig, root: Path, training: Sequence[tuple[tuple, lis
             for key, c in training if cfg.get("retest") and key in epochs]
 
 
-def tested_epochs(training: Sequence[tuple[tuple, list[str]]]) -> dict[tuple[str, int], int]:
-    return {key: int(run.metrics["tested_epoch"]) for key, c in training if (run := finished(c))}
+def finished_runs(training: Sequence[tuple[tuple, list[str]]]) -> dict[tuple, Run]:
+    return {key: run for key, c in training if (run := finished(c))}
+
+
+def tested_epochs(runs: dict[tuple, Run]) -> dict[tuple, int]:
+    return {key: int(run.metrics["tested_epoch"]) for key, run in runs.items()}
 
 
 @contextmanager
@@ -476,7 +479,7 @@ def run_study(cfg: DictConfig, configs: Sequence[Path], root: Path, out: Path, d
     plan = study_plan(cfg, root, out)
     training = plan[1:-1]
     # a retest folder of another command is refused now, not after hours of training
-    for _, command in retest_plan(cfg, root, training, tested_epochs(training)):
+    for _, command in retest_plan(cfg, root, training, tested_epochs(finished_runs(training))):
         finished(command, recorded=True)
     if not (root / "mbs-sapien" / "meta.json").is_file():
         subprocess.run([sys.executable, *plan[0][1]], cwd=PROJECT_ROOT, check=True)
@@ -486,11 +489,11 @@ def run_study(cfg: DictConfig, configs: Sequence[Path], root: Path, out: Path, d
                            out, cfg.side_by_side)
     if finished(plan[-1][1]) is None:
         failed += run_all([plan[-1][1]], out)
-    runs = {key: run for key, c in training if (run := finished(c))}
+    runs = finished_runs(training)
     commands = [shown(c) for _, c in plan]
     retests = None
     if cfg.get("retest"):
-        planned = retest_plan(cfg, root, training, tested_epochs(training))
+        planned = retest_plan(cfg, root, training, tested_epochs(runs))
         todo = [c for _, c in planned if finished(c, recorded=True) is None]
         lost = [c for c in todo if not checkpoint_of(c).is_file()]
         failed += [f"{checkpoint_of(c)} (no checkpoint to retest)" for c in lost]

@@ -26,7 +26,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from multibody.config import PROJECT_ROOT, compose_run
 from multibody.export import resolve_checkpoint
-from multibody.reproduce.study import RESUME, Job, jobs_to_run
+from multibody.reproduce.study import RESUME, Job, jobs_to_run, task_config
 from multibody.training.pipeline import run_eval, run_train, write_metrics
 
 log = logging.getLogger(__name__)
@@ -39,8 +39,7 @@ def save_hydra_files(cfg: DictConfig, overrides: Sequence[str], run_dir: Path) -
     reads the model / dataset names and the seed from there)."""
     folder = Path(run_dir) / ".hydra"
     folder.mkdir(parents=True, exist_ok=True)
-    task = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
-    OmegaConf.save(task, folder / "config.yaml")
+    OmegaConf.save(task_config(cfg), folder / "config.yaml")
     OmegaConf.save(OmegaConf.create({"hydra": cfg.hydra}), folder / "hydra.yaml")
     OmegaConf.save(OmegaConf.create(list(overrides)), folder / "overrides.yaml")
 

@@ -37,6 +37,11 @@ ENTRY_POINTS = {
 RESUME = "ckpt_path=last"
 
 
+def task_config(cfg: DictConfig) -> DictConfig:
+    """A composed run config as ``.hydra/config.yaml`` holds it: all but ``hydra``."""
+    return OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
+
+
 @dataclass(frozen=True)
 class Job:
     """One run of the study.
@@ -96,9 +101,9 @@ class Job:
             return False
         if [str(o) for o in recorded if str(o) != RESUME] != list(self.overrides):
             return False
-        now = config.compose_run(self.kind, self.overrides, self.run_dir)
-        task = OmegaConf.masked_copy(now, [k for k in now if k not in ("hydra", "ckpt_path")])
-        recorded_config.pop("ckpt_path", None)
+        task = task_config(config.compose_run(self.kind, self.overrides, self.run_dir))
+        for composed in (task, recorded_config):
+            composed.pop("ckpt_path", None)
         return (OmegaConf.to_container(task, resolve=False)
                 == OmegaConf.to_container(recorded_config, resolve=False))
 
