@@ -37,8 +37,8 @@ from scipy import stats
 
 from multibody.config import CONF_DIR, PROJECT_ROOT
 from multibody.data.generate import dotted, parse_options
+from multibody.machine import machine_lines
 from multibody.report import Run, parse_override, read_overrides, read_run
-from multibody.reproduce.document import machine
 from multibody.reproduce.plots import read_columns
 
 SCORES = ("AP", "PQ", "F1", "Pre", "Rec", "mIoU", "RI")
@@ -355,6 +355,16 @@ def run_table(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run |
     return lines
 
 
+def measured_dirs(runs: dict[tuple[str, int], Run], baseline: Run | None,
+                  retests: dict[tuple[str, int], Run] | None) -> dict[str, Path]:
+    """The folder of every training run, retest and the baseline, by the name the document
+    gives it (a retest's is below its run's)."""
+    named = {run.path.name: run.path for run in runs.values()}
+    named |= {f"{run.path.parent.name}/{run.path.name}": run.path
+              for run in (retests or {}).values()}
+    return named | ({baseline.path.name: baseline.path} if baseline else {})
+
+
 def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | None,
              commands: Sequence[str], command_line: str, configs: Sequence[Path],
              generator_known: bool, retests: dict[tuple[str, int], Run] | None = None) -> str:
@@ -368,7 +378,7 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
         "from the runs' `metrics.json` (do not edit by hand: rerun it; finished runs are "
         f"kept). Configuration: `{shown_path(configs[0])}`"
         + "".join(f", merged over `{shown_path(c)}`" for c in configs[1:]) + ".", "",
-        f"- Machine: {machine()}",
+        *machine_lines(measured_dirs(runs, baseline, retests)),
         f"- Data: `{cfg.data.kind}`, {cfg.data.scenes} scenes (seed {cfg.data.seed}), split by "
         "object category as SAPIEN's; test AP on the unseen test categories",
         "- Generator options: " + (", ".join(f"`{o}`" for o in generator_options(cfg))

@@ -9,6 +9,7 @@ from omegaconf import OmegaConf
 
 from multibody.data.common import DataFormatError
 from multibody.export import resolve_checkpoint
+from multibody.machine import machine, recorded_machine
 from multibody.training.pipeline import run_eval, run_train
 from tests.helpers import compose_config, make_data
 
@@ -47,6 +48,8 @@ def test_eval_runs_a_baseline_and_writes_metrics(tmp_path):
     results = run_eval(cfg)
     written = json.loads((Path(cfg.paths.output_dir) / "metrics.json").read_text())
     assert written == pytest.approx(results)
+    # where it was measured, beside it (a study's document names each run's machine)
+    assert recorded_machine(cfg.paths.output_dir) == machine()
     for key in ("AP", "PQ", "F1", "Pre", "Rec", "mIoU", "RI"):
         assert 0.0 <= written[key] <= 1.0
     assert written["EPE3D"] > 0  # the noisy cold-start flow it clustered

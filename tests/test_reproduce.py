@@ -458,18 +458,3 @@ def test_a_killed_training_run_resumes_from_its_last_checkpoint(smoke, capsys):
     recorded = run_dir / ".hydra" / "overrides.yaml"
     recorded.write_text(recorded.read_text().replace("seed=", "seed=9"))  # another plan
     assert not resumed()
-
-
-def test_machine_names_the_cpu_family_and_model():
-    """One model name ("AMD EPYC") covers CPU generations whose runs differ (findings,
-    session 25), so the documents name the family and model numbers too."""
-    from multibody.reproduce.document import machine
-
-    cpuinfo = Path("/proc/cpuinfo")
-    if not cpuinfo.is_file() or "cpu family" not in cpuinfo.read_text():
-        pytest.skip("no /proc/cpuinfo with a cpu family on this machine")
-    family = next(line.split(":")[1].strip() for line in cpuinfo.read_text().splitlines()
-                  if line.startswith("cpu family"))
-    text = machine()
-    assert f"(family {family}, model " in text
-    assert "torch 2.13.0" in text and ", numpy 2." in text and ", lightning 2." in text

@@ -9,6 +9,7 @@ import subprocess
 import numpy as np
 import pytest
 
+import multibody.machine as machines
 from tests.helpers import ROOT, load_script
 
 SCORES = {"PQ": 0.4, "F1": 0.5, "Pre": 0.6, "Rec": 0.5, "mIoU": 0.4, "RI": 0.7}
@@ -66,7 +67,7 @@ def test_finished_runs_are_kept_and_tabulated(tmp_path, monkeypatch):
     launched = []
     monkeypatch.setattr(subprocess, "Popen", lambda cmd, **kw: launched.append(cmd) or no_run())
     monkeypatch.setattr(subprocess, "run", no_run)
-    monkeypatch.setattr(script, "machine", lambda: "test machine")
+    monkeypatch.setattr(machines, "machine", lambda: "test machine")
     with pytest.raises(AssertionError, match="redone"):
         script.main(["--root", str(data), "--out", str(out), "--seeds", "15", "16",
                      "--doc", str(doc)])
@@ -106,9 +107,15 @@ def test_a_gap_two_seeds_cannot_resolve_is_called_so(tmp_path, monkeypatch):
     for name, ap in [("full_s15", 0.474), ("abl_s15", 0.492), ("full_s16", 0.483),
                      ("abl_s16", 0.435), ("baseline", 0.231)]:
         fake_run(out / name, ap)
-    monkeypatch.setattr(script, "machine", lambda: "test machine")
+        (out / name / "machine.txt").write_text("test machine\n")
+    # seed 15's pair from a study begun on another machine
+    for name in ("full_s15", "abl_s15"):
+        (out / name / "machine.txt").write_text("machine of session 25\n")
+    monkeypatch.setattr(machines, "machine", lambda: "test machine")
     text = script.main(["--root", str(data), "--out", str(out), "--seeds", "15", "16",
                         "--doc", str(tmp_path / "doc.md")])
+    assert ("- Machine of this document (and of every run not listed below): test machine\n"
+            "- Measured on machine of session 25: full_s15, abl_s15\n- Data:") in text
     assert "| mean ± std (2 seeds) | 47.8 ± 0.6 | 46.4 ± 4.0 | 23.1 |" in text
     assert ("**inconclusive** (mean 47.8 against 46.4; ahead for 1 of 2 seeds; differences "
             "-1.8, +4.8; mean +1.5, 95 % interval -40.4 to +43.4 (paired t over 2 seeds))"
@@ -135,7 +142,7 @@ def test_the_verdict_follows_the_paired_interval(tmp_path, monkeypatch, full, ab
         # validation: the same until the consensus starts (epoch 2), then 1 AP apart
         fake_run(out / f"full_s{seed}", f, val=[0.1, 0.2, 0.30, 0.32])
         fake_run(out / f"abl_s{seed}", a, val=[0.1, 0.2, 0.31, 0.33 + (seed - 16) * 0.01])
-    monkeypatch.setattr(script, "machine", lambda: "test machine")
+    monkeypatch.setattr(machines, "machine", lambda: "test machine")
     text = script.main(["--root", str(data), "--out", str(out), "--seeds", "15", "16", "17",
                         "--doc", str(tmp_path / "doc.md")])
     assert f"above no consensus (model=abl_flow_both): **{verdict}**" in text
@@ -150,7 +157,7 @@ def test_wrong_data_other_overrides_and_failed_runs_are_named(tmp_path, monkeypa
     script = load_script("scale_study")
     data, out, doc = tmp_path / "data", tmp_path / "runs", tmp_path / "doc.md"
     args = ["--root", str(data), "--out", str(out), "--seeds", "15", "--doc", str(doc)]
-    monkeypatch.setattr(script, "machine", lambda: "test machine")
+    monkeypatch.setattr(machines, "machine", lambda: "test machine")
     fake_data(data, scenes=12)
     with pytest.raises(ValueError, match="meta.json: 12 scenes, the study's config asks for 300"):
         script.main(args)
@@ -204,7 +211,7 @@ def test_a_killed_run_resumes_from_its_last_checkpoint_and_is_marked(tmp_path, m
     fake_run(out / "abl_s16", 0.435, overrides=planned["abl", 16][1:-1])
     launched = []
     monkeypatch.setattr(script, "run_all", lambda commands, out: launched.extend(commands) or [])
-    monkeypatch.setattr(script, "machine", lambda: "test machine")
+    monkeypatch.setattr(machines, "machine", lambda: "test machine")
     text = script.main(args)
     resumed, fresh = launched
     assert resumed == [*planned["full", 15][:-1], "ckpt_path=last", planned["full", 15][-1]]
@@ -259,7 +266,7 @@ def test_a_variant_study_changes_only_what_it_names(tmp_path, monkeypatch):
 
     monkeypatch.setattr(subprocess, "run", fake_generate)
     monkeypatch.setattr(script, "run_all", lambda commands, out: [])
-    monkeypatch.setattr(script, "machine", lambda: "test machine")
+    monkeypatch.setattr(machines, "machine", lambda: "test machine")
     args = ["--root", str(data), "--out", str(out), "--seeds", "15", "--doc", str(doc)]
     text = script.main(["--config", str(config), *args])
     assert text.startswith("# The unsupervised training at 300 scenes, with 25 % gross flow "
@@ -355,7 +362,7 @@ def test_a_retest_study_tests_each_selected_checkpoint_again_and_judges_on_it(tm
         return []
 
     monkeypatch.setattr(script, "run_all", fake_retests)
-    monkeypatch.setattr(script, "machine", lambda: "test machine")
+    monkeypatch.setattr(machines, "machine", lambda: "test machine")
     # the run whose tested checkpoint is gone is named; the others are retested, two at a time
     with pytest.raises(RuntimeError, match=f"runs failed .*{lost} \\(no checkpoint to retest"):
         script.main(args)

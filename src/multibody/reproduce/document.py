@@ -10,19 +10,17 @@ from __future__ import annotations
 import json
 import math
 import os
-import platform
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from datetime import datetime, timezone
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
-import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from multibody.config import compose_run
+from multibody.machine import machine_lines
 from multibody.report import TABLE_KEYS, Row, Run, aggregate, format_cell, read_metrics
 from multibody.reproduce import plots
 from multibody.reproduce.study import Job, is_time_cap, read_job_record, sensitivity_row
@@ -65,8 +63,19 @@ class Results:
 
     def done_records(self) -> list[dict]:
         """``job.json`` of every finished run, once each."""
-        done = {j.run_dir for jobs in self.groups.values() for j in jobs if j.is_done()}
-        return [read_job_record(d) for d in sorted(done)]
+        return [read_job_record(d) for d in self.done_dirs()]
+
+    def done_dirs(self) -> list[Path]:
+        """The folder of every finished run, once each."""
+        return sorted({j.run_dir for jobs in self.groups.values() for j in jobs if j.is_done()})
+
+    def named_dirs(self) -> dict[str, Path]:
+        """:meth:`done_dirs`, each named by its path below the folder that holds them all."""
+        dirs = self.done_dirs()
+        if not dirs:
+            return {}
+        common = Path(os.path.commonpath([d.parent for d in dirs]))
+        return {str(d.relative_to(common)): d for d in dirs}
 
     def total_seconds(self) -> float:
         return sum(r.get("seconds", 0.0) for r in self.done_records())
@@ -98,35 +107,6 @@ def pct(x: float | None) -> str:
 
 
 # ----------------------------------------------------------------------------- context
-#: the numerical packages whose versions the documents name beside torch's
-UNPINNED_NUMERICS = ("numpy", "scipy", "lightning", "scikit-learn")
-
-
-def machine() -> str:
-    """CPU model (with its family and model numbers: one model name can cover CPU generations
-    whose float kernels differ, so that one-thread training repeats only within one), core
-    count, memory, OS, and the versions of torch and of the unpinned numerical packages."""
-    model = platform.processor() or "unknown CPU"
-    cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.is_file():
-        fields: dict[str, str] = {}
-        for line in cpuinfo.read_text().splitlines():
-            key, _, value = line.partition(":")
-            fields.setdefault(key.strip(), value.strip())
-        model = fields.get("model name", model)
-        if "cpu family" in fields and "model" in fields:
-            model += f" (family {fields['cpu family']}, model {fields['model']})"
-    memory = ""
-    meminfo = Path("/proc/meminfo")
-    if meminfo.is_file():
-        kib = int(meminfo.read_text().split()[1])
-        memory = f", {kib / 2**20:.0f} GiB RAM"
-    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "no GPU"
-    # only torch is pinned: another build of these changes the float results too
-    packages = ", ".join(f"{name} {metadata.version(name)}" for name in UNPINNED_NUMERICS)
-    return (f"{model}, {os.cpu_count()} CPU cores{memory}, {gpu}; {platform.platform()}; "
-            f"Python {platform.python_version()}, torch {torch.__version__}, {packages}")
-
 
 def job_config(job: Job) -> DictConfig:
     """The train.py config a job's overrides compose to."""
@@ -443,7 +423,7 @@ class Writer:
             "kept by hand in [findings.md](findings.md); the 300-scene comparison of the full "
             "model, the no-consensus ablation and DBSCAN is generated into "
             "[results_300.md](results_300.md) by `python scripts/scale_study.py`.", "",
-            f"- Machine: {machine()}",
+            *machine_lines(self.res.named_dirs()),
             f"- Wall time of all runs: {self.res.total_seconds() / 60:.1f} min"
             + (f" ({resumed} resumed from the last checkpoint of a killed start, counted from "
                "the resume and left out of the s/run columns)"

@@ -19,6 +19,7 @@ from rich.console import Console
 from rich.table import Table
 
 from multibody.export import read_checkpoint
+from multibody.machine import write_machine
 from multibody.metrics import SegmentationMetrics
 
 log = logging.getLogger(__name__)
@@ -59,11 +60,13 @@ def prepare(cfg: DictConfig) -> None:
 
 
 def write_metrics(results: dict[str, float], output_dir: str | Path) -> Path:
-    """Write the flat ``metrics.json`` (fractions in [0, 1] except EPE3D in scene units)."""
+    """Write the flat ``metrics.json`` (fractions in [0, 1] except EPE3D in scene units) and,
+    beside it, the machine that measured it (``machine.txt``)."""
     path = Path(output_dir) / "metrics.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(results, indent=2, sort_keys=True))
+    write_machine(output_dir)
     os.replace(tmp, path)
     return path
 
