@@ -387,7 +387,7 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
            f" (not checked: the data was there before the study, without its {GENERATED_BY})"),
         f"- The unfinished training runs (then the retests) are started {cfg.side_by_side} at a "
         "time at one thread each, in the order of the commands below; one-thread training is "
-        "deterministic within one CPU generation (the machine line names it; not across two: "
+        "deterministic within one CPU generation (the machine lines name it; not across two: "
         "findings, session 25), so which runs share the machine changes only their time", "",
         "Commands:", "", "```bash", *commands, "```", ""]
     # in percent before any mean, so that the tables and the targets round the same numbers

@@ -7,7 +7,12 @@ from pathlib import Path
 import pytest
 
 import multibody.machine as machines
-from multibody.machine import machine, machine_lines, recorded_machine, write_machine
+from multibody.machine import machine, machine_lines, record_machine, recorded_machine
+
+A = "AMD EPYC (family 26, model 2), 2 CPU cores; Linux-7.3.0-fc-v793; Python 3.11.7, numpy 2.4.6"
+#: A on another VM's kernel build: the same float results
+A_OTHER_OS = A.replace("7.3.0-fc-v793", "6.18.44-fc-v5725")
+B = A.replace("family 26", "family 25")
 
 
 def test_machine_names_the_cpu_family_and_model():
@@ -19,25 +24,30 @@ def test_machine_names_the_cpu_family_and_model():
     family = next(line.split(":")[1].strip() for line in cpuinfo.read_text().splitlines()
                   if line.startswith("cpu family"))
     text = machine()
-    assert f"(family {family}, model " in text
+    assert f"(family {family}, model " in text and len(text.split("; ")) == 3
     assert "torch 2.13.0" in text and ", numpy 2." in text and ", lightning 2." in text
 
 
-def test_each_run_not_measured_here_is_named_with_its_machine(tmp_path, monkeypatch):
+def test_each_run_not_run_here_is_named_with_its_machines(tmp_path, monkeypatch):
     """A study continued on another machine (or holding runs from before runs recorded theirs)
     says which runs ran where, instead of naming only the machine that wrote the document."""
-    monkeypatch.setattr(machines, "machine", lambda: "machine A")
     runs = {name: tmp_path / name for name in ("full_s15", "abl_s15", "full_s19", "old")}
+    monkeypatch.setattr(machines, "machine", lambda: A)
     for name in ("full_s15", "abl_s15", "full_s19"):
-        write_machine(runs[name])
-    assert machine_lines(runs | {"old": tmp_path / "old"}) == [
-        "- Machine of this document (and of every run not listed below): machine A",
+        record_machine(runs[name])
+    assert machine_lines(runs) == [
+        f"- Machine of this document (and of every run not listed below): {A}",
         "- Machine not recorded (runs from before runs wrote machine.txt): old"]
     del runs["old"]
-    assert machine_lines(runs) == ["- Machine: machine A"]
-    monkeypatch.setattr(machines, "machine", lambda: "machine B")
-    write_machine(runs["full_s19"])
-    assert recorded_machine(runs["full_s19"]) == "machine B"
+    assert machine_lines(runs) == [f"- Machine: {A}"]
+    # a later session on the same CPU and packages but another kernel build: still one machine
+    monkeypatch.setattr(machines, "machine", lambda: A_OTHER_OS)
+    assert machine_lines(runs) == [f"- Machine: {A_OTHER_OS}"]
+    # full_s19 killed on A and resumed on B: each start recorded, once per machine
+    monkeypatch.setattr(machines, "machine", lambda: B)
+    record_machine(runs["full_s19"])
+    record_machine(runs["full_s19"])
+    assert recorded_machine(runs["full_s19"]) == (A, B)
     assert machine_lines(runs) == [
-        "- Machine of this document (and of every run not listed below): machine B",
-        "- Measured on machine A: full_s15, abl_s15"]
+        f"- Machine of this document (and of every run not listed below): {B}",
+        f"- Run on {A}: full_s15, abl_s15", f"- Run on {A}, then {B}: full_s19"]

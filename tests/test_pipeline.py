@@ -49,7 +49,7 @@ def test_eval_runs_a_baseline_and_writes_metrics(tmp_path):
     written = json.loads((Path(cfg.paths.output_dir) / "metrics.json").read_text())
     assert written == pytest.approx(results)
     # where it was measured, beside it (a study's document names each run's machine)
-    assert recorded_machine(cfg.paths.output_dir) == machine()
+    assert recorded_machine(cfg.paths.output_dir) == (machine(),)
     for key in ("AP", "PQ", "F1", "Pre", "Rec", "mIoU", "RI"):
         assert 0.0 <= written[key] <= 1.0
     assert written["EPE3D"] > 0  # the noisy cold-start flow it clustered
@@ -95,6 +95,7 @@ def test_tiny_unsupervised_run_lowers_the_loss_and_raises_ap(tmp_path):
     trained = run_train(cfg)
     out = Path(cfg.paths.output_dir)
     assert (out / "checkpoints" / "last.ckpt").is_file()
+    assert recorded_machine(out) == (machine(),)
     assert set(json.loads((out / "metrics.json").read_text())) >= {
         "AP", "PQ", "F1", "Pre", "Rec", "mIoU", "RI", "EPE3D", "train_seconds"
     }

@@ -70,7 +70,9 @@ def test_smoke_study_writes_every_table_plot_and_ordering(smoke):
     table2 = text.split("## Table 2 analogue")[1].split("##")[0]
     rows = [line for line in table2.splitlines() if line.startswith("| ") and "runs" not in line]
     assert len(rows) == 7 and all(line.split("|")[3].strip() != "-" for line in rows)
-    assert "Machine:" in text and "exact commands" in text
+    # one machine line: every run (training, test, complexity count) recorded this machine
+    assert "\n- Machine: " in text and "Machine not recorded" not in text
+    assert "exact commands" in text
     # the budgets the runs had (smoke: one epoch, one batch), the categories of each split
     assert "Training budget (and tested checkpoint) per run: articulated" in text
     assert "trainer.max_epochs=1" in text

@@ -115,7 +115,7 @@ def test_a_gap_two_seeds_cannot_resolve_is_called_so(tmp_path, monkeypatch):
     text = script.main(["--root", str(data), "--out", str(out), "--seeds", "15", "16",
                         "--doc", str(tmp_path / "doc.md")])
     assert ("- Machine of this document (and of every run not listed below): test machine\n"
-            "- Measured on machine of session 25: full_s15, abl_s15\n- Data:") in text
+            "- Run on machine of session 25: full_s15, abl_s15\n- Data:") in text
     assert "| mean ± std (2 seeds) | 47.8 ± 0.6 | 46.4 ± 4.0 | 23.1 |" in text
     assert ("**inconclusive** (mean 47.8 against 46.4; ahead for 1 of 2 seeds; differences "
             "-1.8, +4.8; mean +1.5, 95 % interval -40.4 to +43.4 (paired t over 2 seeds))"
@@ -368,6 +368,10 @@ def test_a_retest_study_tests_each_selected_checkpoint_again_and_judges_on_it(tm
         script.main(args)
     assert groups == [["full_s15", "abl_s15"], ["full_s16"]]
     text = doc.read_text()
+    # the fake runs recorded no machine: each named, a retest below its run
+    assert ("- Machine not recorded (runs from before runs wrote machine.txt): full_s15, "
+            "abl_s15, full_s16, abl_s16, full_s15/retest_rotations8, abl_s15/retest_rotations8, "
+            "full_s16/retest_rotations8, baseline\n") in text
     assert text.count("eval.py experiment=demo") == 4
     assert (f"seed=16 extras.num_threads=1 logger=csv model.module.eval_rotations=8 "
             f"ckpt_path={out}/full_s16/checkpoints/epoch_005.ckpt "

@@ -11,6 +11,7 @@ from importlib import metadata
 from pathlib import Path
 
 import torch
+from lightning.pytorch.utilities import rank_zero_only
 
 #: the numerical packages whose versions the machine line names beside torch's
 UNPINNED_NUMERICS = ("numpy", "scipy", "lightning", "scikit-learn")
@@ -19,10 +20,18 @@ UNPINNED_NUMERICS = ("numpy", "scipy", "lightning", "scikit-learn")
 MACHINE_FILE = "machine.txt"
 
 
+def package_version(name: str) -> str:
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return "not installed"
+
+
 def machine() -> str:
     """CPU model (with its family and model numbers: one model name can cover CPU generations
     whose float kernels differ, so that one-thread training repeats only within one), core
-    count, memory, OS, and the versions of torch and of the unpinned numerical packages."""
+    count, memory, OS, and the versions of torch and of the unpinned numerical packages; the
+    three parts separated by ``"; "``."""
     model = platform.processor() or "unknown CPU"
     cpuinfo = Path("/proc/cpuinfo")
     if cpuinfo.is_file():
@@ -40,38 +49,53 @@ def machine() -> str:
         memory = f", {kib / 2**20:.0f} GiB RAM"
     gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "no GPU"
     # only torch is pinned: another build of these changes the float results too
-    packages = ", ".join(f"{name} {metadata.version(name)}" for name in UNPINNED_NUMERICS)
+    packages = ", ".join(f"{name} {package_version(name)}" for name in UNPINNED_NUMERICS)
     return (f"{model}, {os.cpu_count()} CPU cores{memory}, {gpu}; {platform.platform()}; "
             f"Python {platform.python_version()}, torch {torch.__version__}, {packages}")
 
 
-def write_machine(run_dir: str | Path) -> Path:
-    """Record :func:`machine` in ``run_dir/machine.txt``."""
+@rank_zero_only
+def record_machine(run_dir: str | Path) -> None:
+    """Add :func:`machine` to ``run_dir/machine.txt`` as a run starts (before its training, so
+    that a run resumed elsewhere names both machines, and a finished run's metrics.json is
+    never lost to this); once per start, by the first process only."""
     path = Path(run_dir) / MACHINE_FILE
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(machine() + "\n")
-    return path
+    with path.open("a") as handle:
+        handle.write(machine() + "\n")
 
 
-def recorded_machine(run_dir: str | Path) -> str | None:
-    """The machine a run recorded (None for a run from before runs recorded it)."""
+def recorded_machine(run_dir: str | Path) -> tuple[str, ...] | None:
+    """The machines a run started on, in order, each once (None for a run from before runs
+    recorded it)."""
     path = Path(run_dir) / MACHINE_FILE
-    return path.read_text().strip() if path.is_file() else None
+    if not path.is_file():
+        return None
+    return tuple(dict.fromkeys(line for line in path.read_text().splitlines() if line))
+
+
+def float_relevant(line: str) -> str:
+    """A machine line without its OS part: a VM's kernel build changes from one session to the
+    next on one machine type, and the float results depend on the CPU and the packages."""
+    parts = line.split("; ")
+    return "; ".join(parts[:1] + parts[2:]) if len(parts) == 3 else line
 
 
 def machine_lines(runs: Mapping[str, str | Path]) -> list[str]:
     """A document's machine lines for ``runs`` (name -> run folder): this machine, and which
-    runs were measured on another one or did not record theirs, grouped by machine."""
+    runs started on another one (CPU or packages; the OS build is not compared) or did not
+    record theirs, grouped by the machines they started on."""
     here = machine()
-    elsewhere: dict[str | None, list[str]] = {}
+    elsewhere: dict[tuple[str, ...] | None, list[str]] = {}
     for name, run_dir in runs.items():
-        if (recorded := recorded_machine(run_dir)) != here:
+        recorded = recorded_machine(run_dir)
+        if recorded is None or {float_relevant(m) for m in recorded} != {float_relevant(here)}:
             elsewhere.setdefault(recorded, []).append(name)
     if not elsewhere:
         return [f"- Machine: {here}"]
     lines = [f"- Machine of this document (and of every run not listed below): {here}"]
     for recorded, names in elsewhere.items():
-        where = (f"Measured on {recorded}" if recorded else
+        where = (f"Run on {', then '.join(recorded)}" if recorded else
                  f"Machine not recorded (runs from before runs wrote {MACHINE_FILE})")
         lines.append(f"- {where}: " + ", ".join(names))
     return lines

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from datetime import datetime, timezone
@@ -70,12 +69,15 @@ class Results:
         return sorted({j.run_dir for jobs in self.groups.values() for j in jobs if j.is_done()})
 
     def named_dirs(self) -> dict[str, Path]:
-        """:meth:`done_dirs`, each named by its path below the folder that holds them all."""
-        dirs = self.done_dirs()
-        if not dirs:
-            return {}
-        common = Path(os.path.commonpath([d.parent for d in dirs]))
-        return {str(d.relative_to(common)): d for d in dirs}
+        """The folder of every finished run, once each, named as the document names runs
+        (``dataset/row seed N``)."""
+        named: dict[str, Path] = {}
+        for run_dir in self.done_dirs():
+            job = next(j for jobs in self.groups.values() for j in jobs if j.run_dir == run_dir)
+            name = f"`{job.dataset}/{job.row}` seed {job.seed}"
+            # two runs of one row and seed (a training run and a test of it) by their folder
+            named[f"{name} ({run_dir.name})" if name in named else name] = run_dir
+        return named
 
     def total_seconds(self) -> float:
         return sum(r.get("seconds", 0.0) for r in self.done_records())
@@ -202,7 +204,7 @@ def time_cap_note(jobs: Sequence[Job]) -> list[str]:
                      f"(in epoch {'-' if epochs is None else epochs}{of})")
     return [f"- **Stopped by their wall-clock cap** (`trainer.max_time`) before "
             f"`trainer.max_epochs`, {len(capped)} of {len(reached)} training runs: "
-            f"{', '.join(names)}. They trained as far as this machine's speed allowed, so a "
+            f"{', '.join(names)}. They trained as far as their machine's speed allowed, so a "
             "slower machine gives them other numbers; `--no-time-caps` trains every run its "
             "full epochs"]
 

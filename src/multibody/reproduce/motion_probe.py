@@ -28,6 +28,7 @@ from torch import nn
 from torch.utils.data import DataLoader
 
 from multibody.geometry.kabsch import weighted_kabsch
+from multibody.machine import record_machine
 from multibody.metrics import MotionMetrics
 from multibody.training.losses import motion_loss, rotation_classification_loss
 from multibody.training.pipeline import write_metrics
@@ -145,6 +146,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, float]:
     from multibody.config import compose_run
 
     cfg = compose_run("train", args.overrides, Path(args.out))
+    record_machine(args.out)
     results = run_probe(cfg, args.steps, args.batch_size, args.lr, args.train_backbone,
                         args.eval_pairs)
     write_metrics(results, args.out)

@@ -26,6 +26,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from multibody.config import PROJECT_ROOT, compose_run
 from multibody.export import resolve_checkpoint
+from multibody.machine import record_machine
 from multibody.reproduce.study import RESUME, Job, jobs_to_run, task_config
 from multibody.training.pipeline import run_eval, run_train, write_metrics
 
@@ -91,6 +92,7 @@ def run_job(job: Job, resume: bool = False) -> str:
         probe([*job.options, "--out", str(job.run_dir), *job.overrides])
         return job.command()
     opts = option_values(job.options)
+    record_machine(job.run_dir)
     measure = load_complexity()
     counts = measure(opts["config"], int(opts["points"]), float(opts["radius"]),
                      int(opts["slots"]))

@@ -19,7 +19,7 @@ from rich.console import Console
 from rich.table import Table
 
 from multibody.export import read_checkpoint
-from multibody.machine import write_machine
+from multibody.machine import record_machine
 from multibody.metrics import SegmentationMetrics
 
 log = logging.getLogger(__name__)
@@ -60,13 +60,11 @@ def prepare(cfg: DictConfig) -> None:
 
 
 def write_metrics(results: dict[str, float], output_dir: str | Path) -> Path:
-    """Write the flat ``metrics.json`` (fractions in [0, 1] except EPE3D in scene units) and,
-    beside it, the machine that measured it (``machine.txt``)."""
+    """Write the flat ``metrics.json`` (fractions in [0, 1] except EPE3D in scene units)."""
     path = Path(output_dir) / "metrics.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(results, indent=2, sort_keys=True))
-    write_machine(output_dir)
     os.replace(tmp, path)
     return path
 
@@ -187,6 +185,7 @@ def run_train(cfg: DictConfig) -> dict[str, float]:
     if test_ckpt not in TEST_CHECKPOINTS:
         raise ValueError(f"test_ckpt must be one of {TEST_CHECKPOINTS}, got {test_ckpt!r}")
     prepare(cfg)
+    record_machine(cfg.paths.output_dir)
     datamodule, model, trainer = build(cfg)
     output_dir = cfg.paths.output_dir
     start = time.perf_counter()
@@ -216,6 +215,7 @@ def run_train(cfg: DictConfig) -> dict[str, float]:
 def run_eval(cfg: DictConfig) -> dict[str, float]:
     """Test a checkpoint (``ckpt_path``) or a training-free baseline on the test split."""
     prepare(cfg)
+    record_machine(cfg.paths.output_dir)
     datamodule, model, trainer = build(cfg)
     has_params = any(p.requires_grad for p in model.parameters())
     if has_params and cfg.ckpt_path is None:
