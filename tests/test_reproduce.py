@@ -460,3 +460,23 @@ def test_a_killed_training_run_resumes_from_its_last_checkpoint(smoke, capsys):
     recorded = run_dir / ".hydra" / "overrides.yaml"
     recorded.write_text(recorded.read_text().replace("seed=", "seed=9"))  # another plan
     assert not resumed()
+
+
+def test_the_reproduction_documents_runs_are_named_once_each_by_row_and_seed(tmp_path,
+                                                                           monkeypatch):
+    """The machine lines name runs as the document does (``dataset/row`` seed N): a job in two
+    tables once, and a test of a trained run beside it by its folder."""
+    from multibody.reproduce.document import Results
+    from multibody.reproduce.study import Job
+
+    monkeypatch.setattr(Job, "is_done", lambda self: True)
+    train = Job("train", "articulated", "ours_unsup", 0, (), tmp_path / "train_s0")
+    test = Job("eval", "articulated", "ours_unsup", 0, (), tmp_path / "rotated_s0",
+               checkpoint_of=train.run_dir)
+    other = Job("train", "articulated", "ours_unsup", 1, (), tmp_path / "train_s1")
+    results = Results({"table1": [train, other], "table2": [train], "pilot_a": [test]})
+    assert results.named_dirs() == {
+        "`articulated/ours_unsup` seed 0": train.run_dir,
+        "`articulated/ours_unsup` seed 1": other.run_dir,
+        "`articulated/ours_unsup` seed 0 (rotated_s0)": test.run_dir,
+    }

@@ -70,13 +70,14 @@ class Results:
 
     def named_dirs(self) -> dict[str, Path]:
         """The folder of every finished run, once each, named as the document names runs
-        (``dataset/row seed N``)."""
+        (``dataset/row`` seed N), in the order of the study's groups."""
         named: dict[str, Path] = {}
-        for run_dir in self.done_dirs():
-            job = next(j for jobs in self.groups.values() for j in jobs if j.run_dir == run_dir)
+        for job in (j for jobs in self.groups.values() for j in jobs if j.is_done()):
+            if job.run_dir in named.values():
+                continue
             name = f"`{job.dataset}/{job.row}` seed {job.seed}"
-            # two runs of one row and seed (a training run and a test of it) by their folder
-            named[f"{name} ({run_dir.name})" if name in named else name] = run_dir
+            # a second run of one row and seed (a test of a trained run) by its folder
+            named[f"{name} ({job.run_dir.name})" if name in named else name] = job.run_dir
         return named
 
     def total_seconds(self) -> float:
