@@ -49,12 +49,38 @@ def generator_options(cfg: DictConfig) -> list[str]:
     return list(cfg.data.get("options") or [])
 
 
-def data_overrides(cfg: DictConfig, root: Path) -> list[str]:
-    """What makes a run read the study's data, and generate the same if it is missing."""
+def generated_data_overrides(cfg: DictConfig, root: Path) -> list[str]:
+    """What makes a command read the study's data, and generate the same if it is missing."""
     return [f"dataset.datamodule.root={root}",
             f"dataset.datamodule.generate.scenes={cfg.data.scenes}",
             *(f"++dataset.datamodule.generate.{key}={value}"
               for key, value in dotted(parse_options(generator_options(cfg))).items())]
+
+
+def exported_flow(cfg: DictConfig) -> DictConfig | None:
+    """The study's ``data.flow`` (a flow source fitted once on the data, whose
+    ``flow_preds/<method>`` every run reads in place of the generated flow), or None."""
+    return cfg.data.get("flow")
+
+
+def data_overrides(cfg: DictConfig, root: Path) -> list[str]:
+    """What makes a run read the study's data and cold-start flow."""
+    flow = exported_flow(cfg)
+    return [*generated_data_overrides(cfg, root),
+            *([f"flow_source.method={flow.method}"] if flow else [])]
+
+
+def export_commands(cfg: DictConfig, root: Path, out: Path) -> list[list[str]]:
+    """``scripts/export_flow.py`` over ``side_by_side`` shards of the scenes, one thread each,
+    when the config has ``data.flow``; each shard skips the scenes already written."""
+    flow = exported_flow(cfg)
+    if not flow:
+        return []
+    shards = cfg.side_by_side
+    return [["scripts/export_flow.py", *generated_data_overrides(cfg, root),
+             f"method={flow.method}", *flow.export, "extras.num_threads=1",
+             f"shard={shard}", f"num_shards={shards}",
+             f"hydra.run.dir={out / f'export_flow_shard{shard}'}"] for shard in range(shards)]
 
 
 def train_command(cfg: DictConfig, row: str, seed: int, root: Path, out: Path) -> list[str]:
@@ -385,6 +411,13 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
                                    or "the defaults")
         + ("" if generator_known else
            f" (not checked: the data was there before the study, without its {GENERATED_BY})"),
+        *([f"- Cold-start flow of every run and of {cfg.baseline_name}: `{flow.method}`, fitted "
+           "once on every pair by `scripts/export_flow.py` (overrides "
+           + (", ".join(f"`{o}`" for o in flow.export) or "none")
+           + ") in place of the generated flow"
+           + (f"; EPE3D {baseline.metrics['EPE3D']:.4f} on the test pairs ({cfg.baseline_name}'s "
+              "metrics.json)" if baseline and "EPE3D" in baseline.metrics else "")]
+          if (flow := exported_flow(cfg)) else []),
         f"- The unfinished training runs (then the retests) are started {cfg.side_by_side} at a "
         "time at one thread each, in the order of the commands below; one-thread training is "
         "deterministic within one CPU generation (the machine lines name it; not across two: "
@@ -495,12 +528,16 @@ def run_study(cfg: DictConfig, configs: Sequence[Path], root: Path, out: Path, d
         subprocess.run([sys.executable, *plan[0][1]], cwd=PROJECT_ROOT, check=True)
         (root / "mbs-sapien" / GENERATED_BY).write_text(json.dumps(generator_record(cfg)) + "\n")
     known = check_data(root, cfg)
+    exports = export_commands(cfg, root, out)
+    if exports and run_all(exports, out):
+        raise RuntimeError(f"the flow export failed, see {out}/export_flow_shard*.log")
     failed = run_in_groups([resumed(c) for _, c in training if train and finished(c) is None],
                            out, cfg.side_by_side)
     if finished(plan[-1][1]) is None:
         failed += run_all([plan[-1][1]], out)
     runs = finished_runs(training)
-    commands = [shown(c) for _, c in plan]
+    commands = [shown(plan[0][1]), *(shown(c) for c in exports),
+                *(shown(c) for _, c in plan[1:])]
     retests = None
     if cfg.get("retest"):
         planned = retest_plan(cfg, root, training, tested_epochs(runs))
@@ -539,7 +576,8 @@ def main(argv: Sequence[str] | None = None) -> str:
     if args.dry_run:
         plan = study_plan(cfg, root, out)
         retests = retest_plan(cfg, root, plan[1:-1], {key: None for key, _ in plan[1:-1]})
-        text = "\n".join(shown(c) for _, c in [*plan, *retests])
+        text = "\n".join([shown(plan[0][1]), *(shown(c) for c in export_commands(cfg, root, out)),
+                          *(shown(c) for _, c in [*plan[1:], *retests])])
         print(text)
         return text
     command_line = "python scripts/scale_study.py " + " ".join(

@@ -431,3 +431,50 @@ def test_groups_of_side_by_side_runs_keep_the_plan_order(tmp_path, monkeypatch):
     assert calls == [["a", "b"], ["c", "d"], ["e"]]
     with pytest.raises(ValueError, match="side_by_side must be at least 1, got 0"):
         script.run_in_groups(["a"], tmp_path, 0)
+
+
+def test_a_study_on_an_exported_flow_exports_it_first_and_every_run_reads_it(tmp_path,
+                                                                              monkeypatch):
+    script = load_script("scale_study")
+    config = ROOT / "conf/scale_study/articulated300_nsfp.yaml"
+    data, out, doc = tmp_path / "data", (tmp_path / "runs").resolve(), tmp_path / "doc.md"
+    args = ["--config", str(config), "--root", str(data), "--out", str(out), "--seeds", "15",
+            "--doc", str(doc)]
+    dry = script.main([*args, "--dry-run"]).splitlines()
+    exports = [line for line in dry if "scripts/export_flow.py" in line]
+    # after the generation, before any run: one shard per side-by-side slot
+    assert dry[1:3] == exports and len(exports) == 2
+    assert all("method=neural_prior flow_source=neural_prior" in line for line in exports)
+    assert [line.split("shard=")[1].split()[0] for line in exports] == ["0", "1"]
+    # the export reads the generated data as it is; every run and test reads the export
+    assert not any("flow_source.method" in line for line in exports)
+    assert all("flow_source.method=neural_prior" in line for line in dry[3:])
+    fake_data(data)
+    for name in ("full_s15", "abl_s15"):
+        fake_run(out / name, 0.4, 3)
+        (out / name / "checkpoints").mkdir()
+        (out / name / "checkpoints" / "epoch_003.ckpt").write_bytes(b"")
+    fake_run(out / "baseline", 0.2)
+    metrics = json.loads((out / "baseline" / "metrics.json").read_text())
+    (out / "baseline" / "metrics.json").write_text(json.dumps({**metrics, "EPE3D": 0.1234}))
+    groups = []
+
+    def fake_commands(commands, out):
+        groups.append([c[0] for c in commands])
+        for command in commands:
+            if command[0] == "eval.py":
+                fake_run(script.run_dir_of(command), 0.41, overrides=command[1:-1])
+        return []
+
+    monkeypatch.setattr(script, "run_all", fake_commands)
+    monkeypatch.setattr(machines, "machine", lambda: "test machine")
+    text = script.main(args)
+    assert groups == [["scripts/export_flow.py"] * 2, ["eval.py"] * 2]
+    assert ("- Cold-start flow of every run and of DBSCAN: `neural_prior`, fitted once on every "
+            "pair by `scripts/export_flow.py` (overrides `flow_source=neural_prior`) in place of "
+            "the generated flow; EPE3D 0.1234 on the test pairs (DBSCAN's metrics.json)\n") in text
+    assert text.count("scripts/export_flow.py dataset.datamodule.root=") == 2
+    # a failed export stops the study before any training
+    monkeypatch.setattr(script, "run_all", lambda commands, out: ["shard0.log"])
+    with pytest.raises(RuntimeError, match="the flow export failed"):
+        script.main(args)

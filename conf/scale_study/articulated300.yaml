@@ -13,6 +13,10 @@ data:
   seed: 0
   # generator options (python -m multibody.data.generate KIND ... KEY=VALUE)
   options: []
+  # a cold-start flow fitted once on the data in place of the generated one: null, or
+  # {method: NAME, export: [overrides of scripts/export_flow.py]}; the study runs the export
+  # (side_by_side shards) and every run reads it with flow_source.method=NAME
+  flow: null
 seeds: [15, 16, 17, 18, 19, 20]
 # how many unfinished training runs (and retests) are started side by side, one thread each
 side_by_side: 2

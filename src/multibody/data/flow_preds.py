@@ -15,6 +15,7 @@ KITTI-SF (two frames)::
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -75,7 +76,11 @@ def write_scene_flows(root: Path, method: str, scene: str, flows: np.ndarray) ->
         raise ValueError(f"scene flows must have shape (V, N, 3), got {flows.shape}")
     path = scene_flow_path(root, method, scene)
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.save(path, flows)
+    # written aside and renamed, so a killed writer leaves no truncated file that reads as done
+    partial = path.with_suffix(".npy.partial")
+    with partial.open("wb") as handle:
+        np.save(handle, flows)
+    os.replace(partial, path)
     return path
 
 
