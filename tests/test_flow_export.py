@@ -9,13 +9,19 @@ import sys
 import numpy as np
 import pytest
 import torch
+from hydra.utils import instantiate
 
-from multibody.data.flow_preds import DEFAULT_VIEW_SEL, read_view_sel, scene_flow_path
+from multibody.data.flow_preds import (
+    DEFAULT_VIEW_SEL,
+    read_view_sel,
+    scene_flow_path,
+    write_scene_flows,
+)
 from multibody.data.kittisf import KITTISFDataModule
 from multibody.data.sapien import SapienDataModule
 from multibody.flow import NeuralPriorFlow, PrecomputedFlow
 from multibody.flow.export import all_pairs_dataset, export_flows
-from tests.helpers import ROOT, make_data
+from tests.helpers import ROOT, compose_config, make_data
 
 #: an estimator small enough to fit every pair of 8 scenes in seconds
 TINY_NSFP = {"num_hidden_layers": 1, "hidden": 8, "max_iters": 3, "patience": 1}
@@ -59,6 +65,19 @@ def test_every_pair_is_written_in_its_row_and_read_back_by_the_training_split(tm
             batch = {k: v[None] if isinstance(v, torch.Tensor) else [v] for k, v in item.items()}
             read = PrecomputedFlow("pairwise")(batch, dataset)[0]
             assert torch.allclose(read, item["pc2"] - item["pc1"], atol=1e-6), dataset.pairs[index]
+
+
+def test_the_ogc_dr_layout_round_trips_too(tmp_path):
+    cfg = compose_config(["dataset=rooms", f"dataset.datamodule.root={tmp_path / 'rooms'}",
+                          "dataset.datamodule.generate.scenes=4"], tmp_path)
+    (summary,) = export_flows(instantiate(cfg.dataset.datamodule), PairwiseFlow(), "pairwise",
+                              splits=["train"])
+    assert summary.written >= 1
+    dataset = all_pairs_dataset(instantiate(cfg.dataset.datamodule), "train")
+    for index in range(len(dataset)):
+        item = dataset[index]
+        assert np.allclose(dataset.load_precomputed_flow(index, "pairwise"),
+                           (item["pc2"] - item["pc1"]).numpy(), atol=1e-6), dataset.pairs[index]
 
 
 def test_shards_write_what_one_process_writes_and_a_rerun_fits_nothing(tmp_path):
@@ -111,3 +130,14 @@ def test_the_script_exports_the_configured_estimator(data, tmp_path):
     assert "val: 1 scenes written, 0 already there, EPE3D 0." in done.stdout
     flows = np.load(next((data / "mbs-sapien/flow_preds/neural_prior").iterdir()))
     assert flows.shape == (len(DEFAULT_VIEW_SEL), 512, 3) and np.isfinite(flows).all()
+
+
+def test_a_scene_file_is_never_left_half_written(tmp_path, monkeypatch):
+    def killed(handle, array):
+        handle.write(b"\x93NUMPY partial")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(np, "save", killed)
+    with pytest.raises(KeyboardInterrupt):
+        write_scene_flows(tmp_path, "nsfp", "000000", np.zeros((6, 4, 3)))
+    assert list((tmp_path / "flow_preds" / "nsfp").iterdir()) == []

@@ -5,14 +5,15 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import torch
 
 
-def atomic_save(obj: Any, path: str | Path) -> Path:
-    """``torch.save(obj)`` to ``path`` via a temp file in the same folder, fsync, then rename.
+def atomic_write(path: str | Path, write: Callable[[BinaryIO], None]) -> Path:
+    """``write(handle)`` into ``path`` via a temp file in the same folder, fsync, then rename.
 
     ``os.replace`` within one folder is atomic on POSIX and Windows, so a process killed at any
     point leaves either the previous file or the complete new one (and at worst a stray
@@ -24,7 +25,7 @@ def atomic_save(obj: Any, path: str | Path) -> Path:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as handle:
-            torch.save(obj, handle)
+            write(handle)
             handle.flush()
             # the data must be on disk before the rename makes it the file's content
             os.fsync(handle.fileno())
@@ -33,3 +34,8 @@ def atomic_save(obj: Any, path: str | Path) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def atomic_save(obj: Any, path: str | Path) -> Path:
+    """``torch.save(obj)`` to ``path`` crash-safely (:func:`atomic_write`)."""
+    return atomic_write(path, lambda handle: torch.save(obj, handle))

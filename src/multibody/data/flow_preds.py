@@ -15,11 +15,11 @@ KITTI-SF (two frames)::
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 
+from multibody.fileio import atomic_write
 from multibody.data.common import (
     DataFormatError,
     PairKey,
@@ -74,14 +74,8 @@ def write_scene_flows(root: Path, method: str, scene: str, flows: np.ndarray) ->
     flows = np.asarray(flows, dtype=np.float32)
     if flows.ndim != 3 or flows.shape[2] != 3:
         raise ValueError(f"scene flows must have shape (V, N, 3), got {flows.shape}")
-    path = scene_flow_path(root, method, scene)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # written aside and renamed, so a killed writer leaves no truncated file that reads as done
-    partial = path.with_suffix(".npy.partial")
-    with partial.open("wb") as handle:
-        np.save(handle, flows)
-    os.replace(partial, path)
-    return path
+    # crash-safe: a killed writer must leave no truncated file that an export takes as done
+    return atomic_write(scene_flow_path(root, method, scene), lambda handle: np.save(handle, flows))
 
 
 def read_pair_flow(
