@@ -92,6 +92,13 @@ def test_shards_write_what_one_process_writes_and_a_rerun_fits_nothing(tmp_path)
         a = np.load(one / "mbs-sapien/flow_preds/nsfp" / name)
         assert a.shape == (len(DEFAULT_VIEW_SEL), 512, 3)
         assert np.array_equal(a, np.load(two / "mbs-sapien/flow_preds/nsfp" / name)), name
+    # the flow that flow_source=neural_prior fits in a training run, whose pairs are these
+    dm = datamodule(one)
+    dm.setup("fit")
+    train = dm.dataset("train")
+    batch = next(iter(torch.utils.data.DataLoader(train, batch_size=len(train))))
+    fitted = NeuralPriorFlow(**TINY_NSFP)(batch, train)
+    assert torch.equal(fitted, PrecomputedFlow("nsfp")(batch, train))
     rerun = export_flows(datamodule(one), NoCalls(), "nsfp")
     assert [(s.written, s.epe) for s in rerun] == [(0, None)] * 3
     assert sum(s.skipped for s in rerun) == 8
