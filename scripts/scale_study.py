@@ -60,7 +60,21 @@ def generated_data_overrides(cfg: DictConfig, root: Path) -> list[str]:
 def exported_flow(cfg: DictConfig) -> DictConfig | None:
     """The study's ``data.flow`` (a flow source fitted once on the data, whose
     ``flow_preds/<method>`` every run reads in place of the generated flow), or None."""
-    return cfg.data.get("flow")
+    flow = cfg.data.get("flow")
+    if flow is None:
+        return None
+    if not flow.get("method") or flow.method == "flowstep3d":
+        raise ValueError(f"data.flow.method must name a flow_preds folder other than the "
+                         f"generated flow's (flowstep3d), got {flow.get('method')!r}")
+    return OmegaConf.merge({"export": []}, flow)
+
+
+def flow_exported(cfg: DictConfig, root: Path) -> bool:
+    """Whether every scene of the study's data has its file of the exported flow."""
+    folder = root / "mbs-sapien"
+    scenes = [i for ids in json.loads((folder / "meta.json").read_text()).values() for i in ids]
+    flows = folder / "flow_preds" / exported_flow(cfg).method
+    return all((flows / f"{i:06d}.npy").is_file() for i in scenes)
 
 
 def data_overrides(cfg: DictConfig, root: Path) -> list[str]:
@@ -529,7 +543,7 @@ def run_study(cfg: DictConfig, configs: Sequence[Path], root: Path, out: Path, d
         (root / "mbs-sapien" / GENERATED_BY).write_text(json.dumps(generator_record(cfg)) + "\n")
     known = check_data(root, cfg)
     exports = export_commands(cfg, root, out)
-    if exports and run_all(exports, out):
+    if exports and not flow_exported(cfg, root) and run_all(exports, out):
         raise RuntimeError(f"the flow export failed, see {out}/export_flow_shard*.log")
     failed = run_in_groups([resumed(c) for _, c in training if train and finished(c) is None],
                            out, cfg.side_by_side)

@@ -14,7 +14,6 @@ from hydra.utils import instantiate
 from multibody.data.flow_preds import (
     DEFAULT_VIEW_SEL,
     read_view_sel,
-    scene_flow_path,
     write_scene_flows,
 )
 from multibody.data.kittisf import KITTISFDataModule
@@ -72,8 +71,8 @@ def test_the_ogc_dr_layout_round_trips_too(tmp_path):
                           "dataset.datamodule.generate.scenes=4"], tmp_path)
     (summary,) = export_flows(instantiate(cfg.dataset.datamodule), PairwiseFlow(), "pairwise",
                               splits=["train"])
-    assert summary.written >= 1
     dataset = all_pairs_dataset(instantiate(cfg.dataset.datamodule), "train")
+    assert summary.written == len({key.scene for key in dataset.pairs}) > 0
     for index in range(len(dataset)):
         item = dataset[index]
         assert np.allclose(dataset.load_precomputed_flow(index, "pairwise"),
@@ -92,16 +91,26 @@ def test_shards_write_what_one_process_writes_and_a_rerun_fits_nothing(tmp_path)
         a = np.load(one / "mbs-sapien/flow_preds/nsfp" / name)
         assert a.shape == (len(DEFAULT_VIEW_SEL), 512, 3)
         assert np.array_equal(a, np.load(two / "mbs-sapien/flow_preds/nsfp" / name)), name
-    # the flow that flow_source=neural_prior fits in a training run, whose pairs are these
+    # the flow that flow_source=neural_prior fits in a training run whose pairs are in
+    # DEFAULT_VIEW_SEL order (the indices differ on other splits and orders)
     dm = datamodule(one)
     dm.setup("fit")
     train = dm.dataset("train")
     batch = next(iter(torch.utils.data.DataLoader(train, batch_size=len(train))))
     fitted = NeuralPriorFlow(**TINY_NSFP)(batch, train)
     assert torch.equal(fitted, PrecomputedFlow("nsfp")(batch, train))
-    rerun = export_flows(datamodule(one), NoCalls(), "nsfp")
+    same = NeuralPriorFlow(**TINY_NSFP)
+    same.fit = NoCalls()
+    rerun = export_flows(datamodule(one), same, "nsfp")
     assert [(s.written, s.epe) for s in rerun] == [(0, None)] * 3
     assert sum(s.skipped for s in rerun) == 8
+    # files of other settings are not added to, nor taken for this export's
+    with pytest.raises(ValueError, match=r"nsfp.source.json: the flow there was fitted by .*"
+                                         r"'max_iters': 3.*asks for .*'max_iters': 4"):
+        export_flows(datamodule(one), NeuralPriorFlow(**{**TINY_NSFP, "max_iters": 4}), "nsfp")
+    (summary, *_) = export_flows(datamodule(one), NeuralPriorFlow(**{**TINY_NSFP, "max_iters": 4}),
+                                 "nsfp", overwrite=True)
+    assert summary.skipped == 0 and summary.written > 0
 
 
 def test_a_killed_export_resumes_and_overwrite_refits(tmp_path):
@@ -122,9 +131,20 @@ def test_the_data_own_flow_and_two_frame_layouts_are_refused(data, tmp_path):
     with pytest.raises(ValueError, match="KITTISFDataModule: flow export writes the "
                                          "one-file-per-scene layout of multi-frame datasets"):
         export_flows(KITTISFDataModule(root=tmp_path), NoCalls(), "nsfp")
-    with pytest.raises(ValueError, match=r"shard must be in \[0, 2\), got 2"):
-        export_flows(datamodule(data), NoCalls(), "nsfp", shard=2, num_shards=2)
-    assert not scene_flow_path(data / "mbs-sapien", "nsfp", "000000").exists()
+    for shard, shards in ((2, 2), (0, 0)):
+        with pytest.raises(ValueError, match=f"need num_shards >= 1 and 0 <= shard < num_shards, "
+                                             f"got shard {shard} of {shards}"):
+            export_flows(datamodule(data), NoCalls(), "nsfp", shard=shard, num_shards=shards)
+    # refused before anything is written
+    assert not (data / "mbs-sapien" / "flow_preds" / "nsfp.json").exists()
+    with pytest.raises(FileNotFoundError, match="holds no data to export the flow of; generate"):
+        export_flows(datamodule(tmp_path / "none"), NoCalls(), "nsfp", num_shards=2)
+    assert not (tmp_path / "none").exists()
+
+
+def test_the_export_accepts_the_frames_that_training_accepts(data):
+    dm = SapienDataModule(root=data, subset="mbs-sapien", test_subset=None, min_parts=1)
+    assert all_pairs_dataset(dm, "train").min_parts == 1 == dm.dataset("train").min_parts
 
 
 def test_the_script_exports_the_configured_estimator(data, tmp_path):

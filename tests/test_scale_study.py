@@ -474,7 +474,27 @@ def test_a_study_on_an_exported_flow_exports_it_first_and_every_run_reads_it(tmp
             "pair by `scripts/export_flow.py` (overrides `flow_source=neural_prior`) in place of "
             "the generated flow; EPE3D 0.1234 on the test pairs (DBSCAN's metrics.json)\n") in text
     assert text.count("scripts/export_flow.py dataset.datamodule.root=") == 2
+    # once every scene has its file, a rerun starts no export
+    flows = data / "mbs-sapien" / "flow_preds" / "neural_prior"
+    flows.mkdir(parents=True)
+    for i in range(300):
+        (flows / f"{i:06d}.npy").write_bytes(b"")
+    groups.clear()
+    assert "Not finished" not in script.main(args) and groups == []
+    # a config naming the method only, and one naming the generated flow
+    for flow, error in (("{method: nsfp}", None), ("{method: flowstep3d}", "other than the "
+                                                   r"generated flow's \(flowstep3d\)")):
+        variant = tmp_path / "variant.yaml"
+        variant.write_text(f"base: {config.parent / 'articulated300.yaml'}\n"
+                           f"data:\n  flow: {flow}\n")
+        dry_run = ["--config", str(variant), "--root", str(data), "--out", str(out), "--dry-run"]
+        if error:
+            with pytest.raises(ValueError, match=error):
+                script.main(dry_run)
+        else:
+            assert "method=nsfp extras.num_threads=1 shard=0" in script.main(dry_run)
     # a failed export stops the study before any training
+    shutil.rmtree(flows)
     monkeypatch.setattr(script, "run_all", lambda commands, out: ["shard0.log"])
     with pytest.raises(RuntimeError, match="the flow export failed"):
         script.main(args)

@@ -19,7 +19,6 @@ from pathlib import Path
 
 import numpy as np
 
-from multibody.fileio import atomic_write
 from multibody.data.common import (
     DataFormatError,
     PairKey,
@@ -28,6 +27,7 @@ from multibody.data.common import (
     load_points,
     require_file,
 )
+from multibody.fileio import atomic_write
 
 #: OGC's default pair order for 4-frame scenes.
 DEFAULT_VIEW_SEL: list[list[int]] = [[0, 1], [1, 0], [1, 2], [2, 1], [2, 3], [3, 2]]
@@ -51,10 +51,9 @@ def kitti_flow_path(root: Path, method: str, scene: str, direction: int) -> Path
 
 def write_view_sel(root: Path, method: str, view_sel: list[list[int]] = DEFAULT_VIEW_SEL) -> Path:
     """Write ``<root>/flow_preds/<method>.json``; returns its path."""
-    path = _method_dir(root, method).with_suffix(".json")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"view_sel": [list(map(int, p)) for p in view_sel]}))
-    return path
+    text = json.dumps({"view_sel": [list(map(int, p)) for p in view_sel]})
+    return atomic_write(_method_dir(root, method).with_suffix(".json"),
+                        lambda handle: handle.write(text.encode()))
 
 
 def read_view_sel(root: Path, method: str) -> list[tuple[int, int]]:

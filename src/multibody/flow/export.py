@@ -10,10 +10,12 @@ resumes.
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -27,6 +29,7 @@ from multibody.data.flow_preds import (
     write_scene_flows,
     write_view_sel,
 )
+from multibody.fileio import atomic_write
 from multibody.flow.sources import FlowSource
 
 log = logging.getLogger(__name__)
@@ -51,9 +54,41 @@ def all_pairs_dataset(datamodule: PairDataModule, split: str) -> SceneFlowPreds:
             "multi-frame datasets (SAPIEN, OGC-DR, OGC-DRSV and their generated versions)"
         )
     kwargs = {**datamodule.dataset_kwargs(split), datamodule.pairs_option: DEFAULT_VIEW_SEL}
-    return datamodule.dataset_class(
+    dataset = datamodule.dataset_class(
         datamodule.root, split=split, augmentation=None, seed=datamodule.seed, **kwargs
     )
+    # the frames that training accepts (SAPIEN and single views allow one visible part)
+    dataset.min_parts = datamodule.min_parts
+    return dataset
+
+
+def source_record(source: FlowSource) -> dict:
+    """What made a flow: the source's class and plain settings, and the pair order."""
+    settings = {k: v for k, v in sorted(vars(source).items())
+                if isinstance(v, (bool, int, float, str))}
+    return {"source": f"{type(source).__module__}.{type(source).__qualname__}",
+            "settings": settings, "view_sel": DEFAULT_VIEW_SEL}
+
+
+def check_record(folder: Path, method: str, record: dict, overwrite: bool) -> None:
+    """Write ``flow_preds/<method>.source.json``, or refuse to add to files that another source
+    or setting wrote (unless ``overwrite``, which refits every scene)."""
+    path = folder / "flow_preds" / f"{method}.source.json"
+    if path.is_file() and not overwrite:
+        found = json.loads(path.read_text())
+        if found != json.loads(json.dumps(record)):
+            raise ValueError(f"{path}: the flow there was fitted by {found}, this export asks "
+                             f"for {record}; export into another method or pass overwrite")
+    text = json.dumps(record, indent=1)
+    atomic_write(path, lambda handle: handle.write(text.encode()))
+
+
+def check_shard(shard: int, num_shards: int, batch_size: int) -> None:
+    if num_shards < 1 or not 0 <= shard < num_shards:
+        raise ValueError(f"need num_shards >= 1 and 0 <= shard < num_shards, got shard {shard} "
+                         f"of {num_shards}")
+    if batch_size < 1:
+        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
 
 
 def export_split(
@@ -70,12 +105,11 @@ def export_split(
     ``shard``) and write each scene's (V, N, 3) flows, rows in ``DEFAULT_VIEW_SEL`` order.
 
     A pair's ``pair_index`` is its index in the all-pairs dataset, so seeded sources give the
-    same flow whatever the shard or batch. Scenes whose file exists are skipped unless
-    ``overwrite``."""
-    if not 0 <= shard < num_shards:
-        raise ValueError(f"shard must be in [0, {num_shards}), got {shard}")
-    if batch_size < 1:
-        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+    same flow whatever the shard or batch; on a training split whose pairs are in that order
+    (``train_view_pairs`` of conf/dataset/articulated.yaml), it is bitwise the flow that
+    ``flow_source=neural_prior`` fits at a run's cold start. Scenes whose file exists are skipped
+    unless ``overwrite``; files that another source or setting wrote are refused."""
+    check_shard(shard, num_shards, batch_size)
     if method == dataset.flow_method:
         raise ValueError(f"method {method!r} is the data's own flow_method (its flow files under "
                          f"{dataset.flow_root / 'flow_preds'}): name another method")
@@ -85,6 +119,7 @@ def export_split(
     todo = [s for s in scenes if overwrite or not scene_flow_path(root, method, s).is_file()]
     wanted = set(todo)
     indices = [i for i, key in enumerate(dataset.pairs) if key.scene in wanted]
+    check_record(root, method, source_record(source), overwrite)
     write_view_sel(root, method, DEFAULT_VIEW_SEL)
     pending: dict[str, np.ndarray] = {}
     filled: dict[str, int] = {}
@@ -128,6 +163,11 @@ def export_flows(
 ) -> list[ExportSummary]:
     """:func:`export_split` for each of ``splits`` of ``datamodule``'s data (generated first
     if the datamodule generates and it is missing)."""
+    check_shard(shard, num_shards, batch_size)
+    if num_shards > 1 and not datamodule.is_present():
+        # two shards would generate the same data into one folder at once
+        raise FileNotFoundError(f"{datamodule.root} holds no data to export the flow of; "
+                                "generate it first (run train.py or one shard alone)")
     datamodule.prepare_data()
     summaries = []
     with torch.no_grad():
@@ -139,5 +179,5 @@ def export_flows(
     return summaries
 
 
-__all__ = ["ExportSummary", "all_pairs_dataset", "export_flows", "export_split"]
+__all__ = ["ExportSummary", "all_pairs_dataset", "export_flows", "export_split", "source_record"]
 
