@@ -36,6 +36,7 @@ from omegaconf import DictConfig, OmegaConf
 from scipy import stats
 
 from multibody.config import CONF_DIR, PROJECT_ROOT
+from multibody.data.flow_preds import scene_flow_path
 from multibody.data.generate import dotted, parse_options
 from multibody.machine import machine_lines
 from multibody.report import Run, parse_override, read_overrides, read_run
@@ -73,8 +74,8 @@ def flow_exported(cfg: DictConfig, root: Path) -> bool:
     """Whether every scene of the study's data has its file of the exported flow."""
     folder = root / "mbs-sapien"
     scenes = [i for ids in json.loads((folder / "meta.json").read_text()).values() for i in ids]
-    flows = folder / "flow_preds" / exported_flow(cfg).method
-    return all((flows / f"{i:06d}.npy").is_file() for i in scenes)
+    method = exported_flow(cfg).method
+    return all(scene_flow_path(folder, method, f"{i:06d}").is_file() for i in scenes)
 
 
 def data_overrides(cfg: DictConfig, root: Path) -> list[str]:
@@ -480,6 +481,12 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
     return "\n".join(lines) + "\n"
 
 
+def shown_plan(plan: Sequence[tuple[tuple, list[str]]],
+               exports: Sequence[Sequence[str]]) -> list[str]:
+    """The plan's commands as the document shows them, the exports after the generation."""
+    return [shown(plan[0][1]), *(shown(c) for c in exports), *(shown(c) for _, c in plan[1:])]
+
+
 def study_plan(cfg: DictConfig, root: Path, out: Path) -> list[tuple[tuple, list[str]]]:
     """(key, command) of the generation, each (row, seed)'s training run, and the baseline."""
     return [(("generate",), generate_command(cfg, root)),
@@ -550,8 +557,7 @@ def run_study(cfg: DictConfig, configs: Sequence[Path], root: Path, out: Path, d
     if finished(plan[-1][1]) is None:
         failed += run_all([plan[-1][1]], out)
     runs = finished_runs(training)
-    commands = [shown(plan[0][1]), *(shown(c) for c in exports),
-                *(shown(c) for _, c in plan[1:])]
+    commands = shown_plan(plan, exports)
     retests = None
     if cfg.get("retest"):
         planned = retest_plan(cfg, root, training, tested_epochs(runs))
@@ -590,8 +596,8 @@ def main(argv: Sequence[str] | None = None) -> str:
     if args.dry_run:
         plan = study_plan(cfg, root, out)
         retests = retest_plan(cfg, root, plan[1:-1], {key: None for key, _ in plan[1:-1]})
-        text = "\n".join([shown(plan[0][1]), *(shown(c) for c in export_commands(cfg, root, out)),
-                          *(shown(c) for _, c in [*plan[1:], *retests])])
+        text = "\n".join([*shown_plan(plan, export_commands(cfg, root, out)),
+                          *(shown(c) for _, c in retests)])
         print(text)
         return text
     command_line = "python scripts/scale_study.py " + " ".join(
