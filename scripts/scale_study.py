@@ -15,7 +15,9 @@ resumes; a run that a killed study left unfinished resumes from its last checkpo
 (``ckpt_path=last``). A config with ``retest`` overrides tests each finished run's selected
 checkpoint a second time with them (``eval.py``, into ``<run>/<retest_dir>``; e.g.
 ``articulated300_ensemble.yaml``, the test-time rotation ensemble), and the targets read that
-test. The document lists the finished runs only and names the missing ones.
+test. A variant may drop a row (``rows: {abl: null}``, e.g. ``articulated300_exactflow.yaml``);
+a study of one row has the first target only. The document lists the finished runs only and
+names the missing ones.
 """
 
 from __future__ import annotations
@@ -141,7 +143,7 @@ def load_config(path: str | Path, seen: tuple[Path, ...] = ()) -> tuple[DictConf
     """The study's config and the files it came from (``path`` first). One with ``base: FILE``
     (beside it) is that file's config with this one's keys merged over it, so a variant study
     names only what it changes: its lists replace the base's, its mappings merge key by key
-    (so it cannot remove a row)."""
+    (a row set to null is removed, with its name: e.g. a study of the full model alone)."""
     path = Path(path).resolve()
     if path in seen:
         raise ValueError(f"{seen[-1]}: its base chain comes back to {path}")
@@ -154,6 +156,12 @@ def load_config(path: str | Path, seen: tuple[Path, ...] = ()) -> tuple[DictConf
     base, chain = load_config(path.parent / cfg.base, (*seen, path))
     merged = OmegaConf.merge(base, cfg)
     merged.pop("base")
+    dropped = [r for r, overrides in merged.get("rows", {}).items() if overrides is None]
+    for row in dropped:
+        merged.rows.pop(row)
+        merged.row_names.pop(row, None)
+    if dropped and not merged.rows:
+        raise ValueError(f"{path}: no row left to train (every row of its base set to null)")
     return merged, [path, *chain]
 
 
@@ -350,7 +358,7 @@ def seed_table(cfg: DictConfig, ap: dict[tuple[str, int], float], base: float | 
 
 def target_lines(cfg: DictConfig, ap: dict[tuple[str, int], float], base: float) -> list[str]:
     """The two targets: the first row at least ``margin`` above the baseline (on its seeds),
-    and above the second row (paired, on the seeds with both)."""
+    and above the second row (paired, on the seeds with both), where the study has one."""
     rows, seeds = list(cfg.rows), list(cfg.seeds)
     names = [cfg.row_names[r] for r in rows]
     first = np.array([ap[rows[0], s] for s in seeds if (rows[0], s) in ap])
@@ -363,7 +371,7 @@ def target_lines(cfg: DictConfig, ap: dict[tuple[str, int], float], base: float)
                      f"{cfg.baseline_name}: **{verdict}** (mean {first.mean():.1f} against "
                      f"{need:.1f}; per seed "
                      f"{(first >= need).sum()} of {len(first)})")
-    if both:
+    if both and len(rows) > 1:
         full, abl = (np.array([ap[r, s] for s in both]) for r in rows[:2])
         verdict, detail = paired_verdict(full, abl, cfg.confidence)
         lines.append(f"- {names[0]} above {names[1]}: **{verdict}** ({detail})")
@@ -454,7 +462,7 @@ def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | 
         lines += ["Targets, on train.py's test:" if retests is not None else
                   "Targets, on the seeds with the runs they compare:", "", *targets, ""]
     both = [s for s in seeds if all((r, s) in runs for r in rows)]
-    if both:
+    if both and len(rows) > 1:
         val_full, val_abl = (np.array([mean_val_ap(runs[r, s].path, cfg.val_from_epoch)
                                        for s in both]) for r in rows[:2])
         _, val_detail = paired_verdict(val_full, val_abl, cfg.confidence)

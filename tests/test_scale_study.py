@@ -498,3 +498,41 @@ def test_a_study_on_an_exported_flow_exports_it_first_and_every_run_reads_it(tmp
     monkeypatch.setattr(script, "run_all", lambda commands, out: ["shard0.log"])
     with pytest.raises(RuntimeError, match="the flow export failed"):
         script.main(args)
+
+
+def test_a_variant_drops_a_row_and_a_one_row_study_has_the_first_target_only(tmp_path,
+                                                                               monkeypatch):
+    script = load_script("scale_study")
+    config = ROOT / "conf/scale_study/articulated300_exactflow.yaml"
+    cfg, _ = script.load_config(config)
+    assert list(cfg.rows) == list(cfg.row_names) == ["full"]
+    assert cfg.retest_dir == "retest_rotations8"  # the ensemble study's retest is kept
+    data, out, doc = tmp_path / "data", tmp_path / "runs", tmp_path / "doc.md"
+    args = ["--config", str(config), "--root", str(data), "--out", str(out), "--doc", str(doc),
+            "--seeds", "15", "16"]
+    commands = script.main([*args, "--dry-run"]).splitlines()
+    trained = [c for c in commands if " train.py " in c]
+    assert len(trained) == 2 and not any("abl" in c for c in commands)
+    assert all("++dataset.datamodule.generate.noise.outlier_fraction=0" in c for c in trained)
+
+    fake_data(data)
+    (data / "mbs-sapien" / script.GENERATED_BY).write_text(
+        json.dumps(script.generator_record(cfg)) + "\n")
+    for seed, ap in [(15, 0.45), (16, 0.47)]:
+        fake_run(out / f"full_s{seed}", ap, val=[0.3, 0.4, 0.5])
+        fake_run(out / f"full_s{seed}" / "retest_rotations8", ap + 0.01, overrides=["x=1"])
+    fake_run(out / "baseline", 0.231)
+    monkeypatch.setattr(script, "check_overrides", lambda *args: None)
+    monkeypatch.setattr(script, "run_all", lambda commands, out: [])
+    monkeypatch.setattr(machines, "machine", lambda: "test machine")
+    text = script.main(args)
+    assert "| seed | full model (experiment=demo) | DBSCAN (same flow) |" in text
+    assert "| mean ± std (2 seeds) | 47.0 ± 1.4 | 23.1 |" in text
+    assert "20 AP above DBSCAN: **holds** (mean 47.0 against 43.1; per seed 2 of 2)" in text
+    assert "above no consensus" not in text and "Validation AP averaged" not in text
+    assert "Not finished" not in text
+
+    every_row = tmp_path / "none.yaml"
+    every_row.write_text(f"base: {config}\nrows: {{full: null}}\n")
+    with pytest.raises(ValueError, match="none.yaml: no row left to train"):
+        script.load_config(every_row)
