@@ -151,18 +151,31 @@ def load_config(path: str | Path, seen: tuple[Path, ...] = ()) -> tuple[DictConf
         raise FileNotFoundError(f"{seen[-1]}: its base {path} does not exist" if seen else
                                 f"no scale study config {path}")
     cfg = OmegaConf.load(path)
-    if "base" not in cfg:
-        return cfg, [path]
-    base, chain = load_config(path.parent / cfg.base, (*seen, path))
-    merged = OmegaConf.merge(base, cfg)
-    merged.pop("base")
-    dropped = [r for r, overrides in merged.get("rows", {}).items() if overrides is None]
+    chain = [path]
+    if "base" in cfg:
+        base, chain = load_config(path.parent / cfg.base, (*seen, path))
+        cfg = OmegaConf.merge(base, cfg)
+        cfg.pop("base")
+        chain = [path, *chain]
+    return drop_null_rows(cfg, path), chain
+
+
+def drop_null_rows(cfg: DictConfig, path: Path) -> DictConfig:
+    """``cfg`` without its rows set to null (and their names); refused when none is left or
+    when the rows and their names differ (a row re-added without its name)."""
+    if "rows" not in cfg:
+        return cfg
+    dropped = [r for r, overrides in cfg.rows.items() if overrides is None]
     for row in dropped:
-        merged.rows.pop(row)
-        merged.row_names.pop(row, None)
-    if dropped and not merged.rows:
-        raise ValueError(f"{path}: no row left to train (every row of its base set to null)")
-    return merged, [path, *chain]
+        cfg.rows.pop(row)
+        if "row_names" in cfg:
+            cfg.row_names.pop(row, None)
+    if not cfg.rows:
+        raise ValueError(f"{path}: no row left to train (every row set to null)")
+    if "row_names" in cfg and set(cfg.rows) != set(cfg.row_names):
+        raise ValueError(f"{path}: the rows {sorted(cfg.rows)} and their row_names "
+                         f"{sorted(cfg.row_names)} differ; name every row")
+    return cfg
 
 
 def shown(command: Sequence[str]) -> str:
@@ -417,7 +430,7 @@ def measured_dirs(runs: dict[tuple[str, int], Run], baseline: Run | None,
 def document(cfg: DictConfig, runs: dict[tuple[str, int], Run], baseline: Run | None,
              commands: Sequence[str], command_line: str, configs: Sequence[Path],
              generator_known: bool, retests: dict[tuple[str, int], Run] | None = None) -> str:
-    """The markdown of the finished runs: per-seed AP, the two targets, every run's row; with
+    """The markdown of the finished runs: per-seed AP, the targets, every run's row; with
     ``retests`` (the ``retest`` config), the targets read the retests' AP and train.py's own
     test is shown beside them."""
     rows, seeds = list(cfg.rows), list(cfg.seeds)

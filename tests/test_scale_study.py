@@ -512,7 +512,7 @@ def test_a_variant_drops_a_row_and_a_one_row_study_has_the_first_target_only(tmp
             "--seeds", "15", "16"]
     commands = script.main([*args, "--dry-run"]).splitlines()
     trained = [c for c in commands if " train.py " in c]
-    assert len(trained) == 2 and not any("abl" in c for c in commands)
+    assert len(trained) == 2 and not any("abl_flow_both" in c or "abl_s" in c for c in commands)
     assert all("++dataset.datamodule.generate.noise.outlier_fraction=0" in c for c in trained)
 
     fake_data(data)
@@ -536,3 +536,8 @@ def test_a_variant_drops_a_row_and_a_one_row_study_has_the_first_target_only(tmp
     every_row.write_text(f"base: {config}\nrows: {{full: null}}\n")
     with pytest.raises(ValueError, match="none.yaml: no row left to train"):
         script.load_config(every_row)
+    unnamed = tmp_path / "unnamed.yaml"
+    unnamed.write_text(f"base: {config}\nrows: {{abl: [experiment=demo]}}\n")
+    with pytest.raises(ValueError, match=r"unnamed.yaml: the rows \['abl', 'full'\] and their "
+                       r"row_names \['full'\] differ"):
+        script.load_config(unnamed)
