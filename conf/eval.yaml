@@ -5,6 +5,7 @@ defaults:
   - dataset: articulated
   - model: ours_unsup
   - flow_source: precomputed
+  - motion: icp
   - postprocess: none
   - callbacks: none
   - logger: csv

@@ -4,6 +4,7 @@ defaults:
   - dataset: articulated
   - model: ours_unsup
   - flow_source: precomputed
+  - motion: icp
   - postprocess: none
   - callbacks: default
   - logger: csv

@@ -52,8 +52,33 @@ def test_segment_unbatched_outputs(segmenter):
     np.testing.assert_allclose(np.linalg.det(out["rot"]), 1.0, atol=1e-4)
     pc1, _ = clouds()
     np.testing.assert_allclose(
-        out["flow"], reference_flow(pc1, out["masks1"], out["rot"], out["trans"]), atol=1e-5
+        out["head_flow"],
+        reference_flow(pc1, out["masks1"], out["head_rot"], out["head_trans"]),
+        atol=1e-5,
     )
+    assert_moved_rigidly_or_kept(pc1, out)
+
+
+def assert_moved_rigidly_or_kept(pc1, out):
+    """Every point of the refined flow moves with one slot's motion or keeps its cold flow."""
+    moved = np.einsum("sij,nj->nsi", out["rot"], pc1) + out["trans"] - pc1[:, None]
+    miss = np.linalg.norm(moved - out["flow"][:, None], axis=-1).min(-1)
+    kept = np.linalg.norm(out["flow"] - out["cold_flow"], axis=-1) < 1e-6
+    assert np.all((miss < 1e-4) | kept)
+    assert (~kept).any(), "no point was moved by a slot motion"
+
+
+def test_a_users_flow_is_the_one_refined(segmenter):
+    pc1, pc2 = clouds()
+    flow = (pc2 - pc1).astype(np.float32)
+    out = segmenter.segment(pc1, pc2, flow=flow)
+    np.testing.assert_array_equal(out["cold_flow"], flow)
+    assert_moved_rigidly_or_kept(pc1, out)
+    with pytest.raises(ValueError, match="flow must have the shape of pc1"):
+        segmenter.segment(pc1, pc2, flow=flow[:-1])
+    flow[3, 1] = np.inf
+    with pytest.raises(ValueError, match=r"flow has 1 NaN or inf"):
+        segmenter.segment(pc1, pc2, flow=flow)
 
 
 def test_batched_equals_one_by_one(segmenter):
@@ -108,11 +133,13 @@ def test_import_multibody_stays_light():
 
 
 def test_rotation_ensemble_averages_the_masks_and_keeps_the_motions(segmenter):
-    ensemble = Segmenter(segmenter.net, segmenter.scale, rotations=4, rotation_seed=3)
+    ensemble = Segmenter(segmenter.net, segmenter.scale, rotations=4, rotation_seed=3,
+                         motion=segmenter.motion)
     assert ensemble.rotations.shape == (3, 3, 3)
     pc1, pc2 = clouds()
     single, averaged = segmenter.segment(pc1, pc2), ensemble.segment(pc1, pc2)
-    for key in ("rot", "trans"):
+    # the ensemble changes the masks, not the network's motions nor the cold-start flow
+    for key in ("head_rot", "head_trans", "cold_flow"):
         np.testing.assert_array_equal(averaged[key], single[key])
     for key in ("masks1", "masks2"):
         np.testing.assert_allclose(averaged[key].sum(-1), 1.0, atol=1e-5)
@@ -121,10 +148,11 @@ def test_rotation_ensemble_averages_the_masks_and_keeps_the_motions(segmenter):
         np.testing.assert_array_equal(averaged[key.replace("masks", "labels")],
                                       averaged[key].argmax(-1))
     np.testing.assert_allclose(
-        averaged["flow"],
-        reference_flow(pc1, averaged["masks1"], averaged["rot"], averaged["trans"]),
+        averaged["head_flow"],
+        reference_flow(pc1, averaged["masks1"], averaged["head_rot"], averaged["head_trans"]),
         atol=1e-5,
     )
+    assert_moved_rigidly_or_kept(pc1, averaged)
 
 
 def blobs(n_blobs: int = 12, per_blob: int = 4) -> tuple[np.ndarray, np.ndarray]:

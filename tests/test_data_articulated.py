@@ -15,7 +15,7 @@ from scipy.spatial.distance import pdist
 
 from multibody.data import articulated as art
 from multibody.data.common import DataFormatError
-from multibody.data.flow_preds import DEFAULT_VIEW_SEL
+from multibody.data.flow_preds import ALL_VIEW_SEL
 from multibody.data.meshes import PartSampler, transform_points
 from multibody.data.sapien import SapienDataModule, SapienDataset
 from multibody.geometry.kabsch import weighted_kabsch
@@ -49,7 +49,7 @@ def test_files_have_the_published_names_keys_dtypes_and_shapes(root):
     assert ids == list(range(SCENES)) and all(isinstance(i, int) for i in ids)
     assert sorted(p.name for p in (folder / "data").iterdir()) == [f"{i:06d}.npz" for i in ids]
     view_sel = json.loads((folder / "flow_preds" / "flowstep3d.json").read_text())
-    assert view_sel == {"view_sel": DEFAULT_VIEW_SEL}
+    assert view_sel == {"view_sel": ALL_VIEW_SEL}
     for i in ids:
         with np.load(folder / "data" / f"{i:06d}.npz", allow_pickle=True) as z:
             assert sorted(z.files) == ["pc", "segm", "trans"]
@@ -66,7 +66,7 @@ def test_files_have_the_published_names_keys_dtypes_and_shapes(root):
         for f in range(4):
             assert set(np.unique(segm[f])) == set(parts)
         flow = np.load(folder / "flow_preds" / "flowstep3d" / f"{i:06d}.npy")
-        assert flow.shape == (6, 512, 3) and flow.dtype == np.float32
+        assert flow.shape == (len(ALL_VIEW_SEL), 512, 3) and flow.dtype == np.float32
 
 
 def assert_flow_moves_points_onto_their_part_surface(

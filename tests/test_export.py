@@ -70,8 +70,20 @@ def test_export_without_a_postprocess_entry_still_loads(tiny_run, tmp_path):
     assert "postprocess" in payload and payload["postprocess"] is None
     del payload["postprocess"]
     torch.save(payload, out)
-    net, scale, postprocess = load_inference(out)
-    assert postprocess is None and scale["num_slots"] == 8 and not net.training
+    loaded = load_inference(out)
+    assert loaded.postprocess is None and loaded.scale["num_slots"] == 8
+    assert not loaded.net.training
+
+
+def test_export_records_the_runs_motion_estimator_and_older_files_get_the_default(
+        tiny_run, tmp_path):
+    out = export(tiny_run, tmp_path / "model.pt")
+    payload = torch.load(out, weights_only=True)
+    assert payload["motion"]["_target_"] == "multibody.motion.PartMotionEstimator"
+    assert payload["motion"]["method"] == "icp"
+    del payload["motion"]
+    torch.save(payload, out)
+    assert load_inference(out).motion == {"_target_": "multibody.motion.PartMotionEstimator"}
 
 
 def test_cli_writes_the_export(tiny_run, tmp_path, capsys):

@@ -34,7 +34,7 @@ def test_exact_motions_in_permuted_slots_score_zero():
     out = m.compute()
     assert out["RotErr"] == pytest.approx(0.0, abs=1e-4)
     assert out["TransErr"] == pytest.approx(0.0, abs=1e-6)
-    assert out["MotionEPE3D"] == pytest.approx(0.0, abs=1e-6)
+    assert out["RotErrMedian"] == pytest.approx(0.0, abs=1e-4)
     implied = rigid_flow(pc1.double(), masks, rot.double(), tr.double())
     assert torch.allclose(implied, flow.double(), atol=1e-6)
 
@@ -52,8 +52,21 @@ def test_known_rotation_error_and_identity_prediction():
     angle1 = math.degrees(math.sqrt(0.1**2 + 0.2**2))
     assert out["RotErr"] == pytest.approx(angle1 / 2, rel=1e-4)
     assert out["TransErr"] == pytest.approx(trans[1].norm().item() / 2, rel=1e-4)
-    expected_epe = flow[0, 20:].norm(dim=-1).sum().item() / 40
-    assert out["MotionEPE3D"] == pytest.approx(expected_epe, rel=1e-5)
+    # two scored parts, errors 0 and angle1: torch's median takes the lower middle value
+    assert out["RotErrMedian"] == pytest.approx(0.0, abs=1e-4)
+
+
+def test_median_over_parts_of_several_updates():
+    pc1, labels, flow, rots, trans = two_part_scene()
+    masks = torch.nn.functional.one_hot((labels[0] == 7).long(), 2).double().unsqueeze(0)
+    m = MotionMetrics()
+    for a, b in ((0.1, 0.3), (0.2, 0.5), (0.4, 0.6)):  # rotation errors (rad) of both parts
+        off = axis_angle_to_matrix(torch.tensor([[a, 0.0, 0.0], [0.0, 0.0, b]]))
+        m.update(masks, (off @ rots).unsqueeze(0), trans.unsqueeze(0), pc1, flow, labels)
+    out = m.compute()
+    # errors 0.1 ... 0.6: mean 0.35, median the lower middle value 0.3, as torch.median
+    assert out["RotErr"] == pytest.approx(math.degrees(0.35), rel=1e-4)
+    assert out["RotErrMedian"] == pytest.approx(math.degrees(0.3), rel=1e-4)
 
 
 def test_bad_motion_input():

@@ -159,7 +159,8 @@ def test_flow_and_motion_are_scored_on_the_test_motion_pairs(tiny_run, tmp_path)
     single = evaluate("single", "null")
     same = evaluate("same", "[[0,1],[1,2],[2,3],[3,2]]")
     seg_keys = ("AP", "PQ", "F1", "Pre", "Rec", "mIoU", "RI")
-    motion_keys = ("EPE3D", "AccS", "AccR", "Outlier", "MotionEPE3D", "RotErr", "TransErr")
+    motion_keys = ("EPE3D", "AccS", "AccR", "Outlier", "RotErr", "RotErrMedian", "TransErr",
+                   "cold_EPE3D", "head_EPE3D", "head_RotErr")
     for run in (all_pairs, same):
         assert {k: run[k] for k in seg_keys} == {k: single[k] for k in seg_keys}
     assert {k: same[k] for k in motion_keys} == pytest.approx({k: single[k] for k in motion_keys})

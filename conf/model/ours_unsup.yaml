@@ -37,3 +37,7 @@ module:
   # under its 60 anchors (docs/findings.md, session 13: +0.9 test AP, opt in).
   eval_rotations: 1
   eval_rotation_seed: 0
+  # test-time motion: the estimator (conf/motion) over the predicted masks and the cold-start
+  # flow of the run's flow source on each motion pair (dataset.datamodule.test_motion_pairs)
+  motion_estimator: ${motion}
+  cold_flow: ${flow_source}

@@ -4,7 +4,9 @@
 >>> seg = multibody.load("model.pt")          # export file, train.py checkpoint or run dir
 >>> out = seg.segment(pc1, pc2)               # (N, 3) or (B, N, 3) numpy arrays
 >>> out["labels1"], out["rot"], out["trans"]  # hard part labels of frame 1, part motions
+>>> out["flow"]                               # the refined scene flow of pc1
 >>> out["part_labels1"]                       # the same after the run's post-process, if any
+>>> seg.segment(pc1, pc2, flow=my_flow)       # refine a cold-start flow of your own
 """
 
 from __future__ import annotations
@@ -19,9 +21,11 @@ from hydra.utils import instantiate
 from torch import nn
 
 from multibody.export import load_inference
+from multibody.flow import NeuralPriorFlow
 from multibody.geometry.rotations import rigid_flow
 from multibody.models.ensemble import ensemble_rotations, rotation_ensemble_masks
 from multibody.models.postprocess import source_slots
+from multibody.motion import PartMotionEstimator
 
 #: the network normalises features over each cloud, which needs two points at least
 MIN_POINTS = 2
@@ -80,6 +84,21 @@ def slot_motions(
             torch.where(none, torch.zeros_like(part_trans), part_trans))
 
 
+def check_flow(flow: Any, pc1: np.ndarray) -> np.ndarray:
+    """Validate a user's cold-start flow of pc1 (B, N, 3): (N, 3) or (B, N, 3), finite ->
+    float32 (B, N, 3)."""
+    array = np.asarray(flow, dtype=np.float32)
+    if array.ndim == 2:
+        array = array[None]
+    if array.shape != pc1.shape:
+        raise ValueError(f"flow must have the shape of pc1, (N, 3) or (B, N, 3) = "
+                         f"{pc1.shape}, got {np.shape(flow)}")
+    bad = int((~np.isfinite(array)).any(-1).sum())
+    if bad:
+        raise ValueError(f"flow has {bad} NaN or inf vector(s)")
+    return array
+
+
 class Segmenter:
     """A trained network wrapped for numpy inference (eval mode, no gradients).
 
@@ -91,6 +110,9 @@ class Segmenter:
     ``postprocess`` is a ``(points, masks) -> masks`` clean-up (conf/postprocess, e.g. the
     ``split_disconnected_slots`` of ``experiment=demo``): the segmentation that a run's
     metrics score is the network's masks after it, so :meth:`segment` returns both.
+    ``motion`` (conf/motion; None: the motion head's motions) refines the part motions from a
+    cold-start flow, the user's or, without one, ``flow_source``'s (default: the built-in
+    Neural Scene Flow Prior fit, conf/flow_source/neural_prior.yaml).
     """
 
     def __init__(
@@ -101,23 +123,31 @@ class Segmenter:
         rotations: int = 1,
         rotation_seed: int = 0,
         postprocess: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
+        motion: PartMotionEstimator | None = None,
+        flow_source: Callable[[dict[str, Any], Any], torch.Tensor] | None = None,
     ) -> None:
         self.device = torch.device(device)
+        self.motion = motion
+        self.flow_source = flow_source if flow_source is not None else NeuralPriorFlow()
         self.net = net.to(self.device).eval()
         self.scale = dict(scale or {})
         self.rotations = ensemble_rotations(rotations, rotation_seed).to(self.device)
         self.postprocess = postprocess
 
     @torch.no_grad()
-    def segment(self, pc1: Any, pc2: Any) -> dict[str, np.ndarray]:
+    def segment(self, pc1: Any, pc2: Any, flow: Any = None) -> dict[str, np.ndarray]:
         """Segment both frames and estimate each part's motion from frame 1 to frame 2.
 
-        pc1, pc2: (N, 3) or (B, N, 3) arrays (not in correspondence). Returns numpy arrays,
-        without the batch axis for unbatched input:
+        pc1, pc2: (N, 3) or (B, N, 3) arrays (not in correspondence); ``flow``: an optional
+        cold-start scene flow of pc1 of the same shape (without one, ``flow_source``'s).
+        Returns numpy arrays, without the batch axis for unbatched input:
         ``masks1, masks2`` (B, N, S) soft masks; ``labels1, labels2`` (B, N) int64 argmax
-        parts (the same slot is the same part in both frames); ``rot`` (B, S, 3, 3) and
-        ``trans`` (B, S, 3), the motion ``p' = R p + t`` of each part; ``flow`` (B, N, 3) the
-        scene flow of pc1 the masks and motions imply.
+        parts (the network gives a part the same slot in both frames); ``rot`` (B, S, 3, 3)
+        and ``trans`` (B, S, 3), the motion ``p' = R p + t`` of each slot of frame 1 (from
+        the ``motion`` estimator over the masks and the cold-start flow); ``flow`` (B, N, 3)
+        the refined scene flow of pc1 they imply; ``cold_flow`` the flow they started from;
+        ``head_rot``, ``head_trans``, ``head_flow`` the motion head's own. Without a
+        ``motion`` estimator the motions are the head's and no cold-start flow is used.
 
         With a ``postprocess``, also ``part_masks1, part_masks2`` (B, N, S') the masks after
         it (S' >= S: the slots, then appended pieces, zero where a cloud has fewer),
@@ -135,15 +165,24 @@ class Segmenter:
         if len(self.rotations):
             masks1, masks2 = rotation_ensemble_masks(self.net, p1, p2, masks1, masks2,
                                                      self.rotations)
+        head_flow = rigid_flow(p1, masks1, out["rot"], out["trans"])
         result = {
             "masks1": masks1,
             "masks2": masks2,
             "labels1": masks1.argmax(-1),
             "labels2": masks2.argmax(-1),
-            "rot": out["rot"],
-            "trans": out["trans"],
-            "flow": rigid_flow(p1, masks1, out["rot"], out["trans"]),
+            "head_rot": out["rot"],
+            "head_trans": out["trans"],
+            "head_flow": head_flow,
         }
+        rot, trans, refined = out["rot"], out["trans"], head_flow
+        if self.motion is not None:
+            cold = (self.cold_start_flow(p1, p2) if flow is None
+                    else torch.from_numpy(check_flow(flow, a)).to(self.device))
+            estimate = self.motion(p1, p2, cold, masks1, masks2)
+            rot, trans, refined = estimate["rot"], estimate["trans"], estimate["flow"]
+            result["cold_flow"] = cold
+        result.update(rot=rot, trans=trans, flow=refined)
         if self.postprocess is not None:
             for frame, points, masks in (("1", p1, masks1), ("2", p2, masks2)):
                 parts = self.postprocess(points, masks)
@@ -152,8 +191,17 @@ class Segmenter:
                 slots = source_slots(masks, parts)
                 result[f"part_slots{frame}"] = slots
                 result[f"part_rot{frame}"], result[f"part_trans{frame}"] = slot_motions(
-                    out["rot"], out["trans"], slots)
+                    rot, trans, slots)
         return {k: (v[0] if unbatched else v).cpu().numpy() for k, v in result.items()}
+
+    def cold_start_flow(self, pc1: torch.Tensor, pc2: torch.Tensor) -> torch.Tensor:
+        """``flow_source``'s flow of pc1 towards pc2 (B, N, 3); every pair is seeded alike, so
+        a pair's flow does not depend on the batch it is in."""
+        batch = {"pc1": pc1, "pc2": pc2,
+                 "pair_index": torch.zeros(len(pc1), dtype=torch.long),
+                 "aug_rot": torch.eye(3, device=pc1.device).expand(len(pc1), 3, 3)}
+        return self.flow_source(batch, None)
+
 
 def load(
     path: str | Path,
@@ -169,8 +217,11 @@ def load(
     (:func:`multibody.export.resolve_checkpoint`); ``rotations`` and ``rotation_seed`` set the
     Segmenter's rotation ensemble; ``apply_postprocess`` gives it the run's post-process (its
     ``postprocess`` config, if it has one), so that ``part_labels1`` are the parts its metrics
-    scored.
+    scored. The motion estimator is the run's (conf/motion).
     """
-    net, scale, postprocess = load_inference(path, which)
-    postprocess = instantiate(postprocess) if apply_postprocess and postprocess else None
-    return Segmenter(net, scale, device, rotations, rotation_seed, postprocess)
+    loaded = load_inference(path, which)
+    postprocess = (instantiate(loaded.postprocess)
+                   if apply_postprocess and loaded.postprocess else None)
+    motion = instantiate(loaded.motion) if loaded.motion else None
+    return Segmenter(loaded.net, loaded.scale, device, rotations, rotation_seed, postprocess,
+                     motion)

@@ -13,17 +13,21 @@
     postprocess   the run's resolved ``postprocess`` config node (conf/postprocess), the
                   clean-up its metrics scored the masks with, or None; files written before
                   this entry existed lack it and load as None
+    motion        the run's resolved ``motion`` config node (conf/motion), the estimator its
+                  test motions came from, or None (the motion head's own); files and
+                  checkpoints written before this entry existed load conf/motion's default
     source        the checkpoint it came from
 
 The network is rebuilt by ``hydra.utils.instantiate(net_config)`` (a plain function call, no
 Hydra app or config files needed); :func:`load_network` does that for an export file, a
 Lightning checkpoint written by ``train.py`` or a run directory, and :func:`load_inference`
-also returns the run's post-process config.
+also returns the run's post-process and motion estimator configs.
 """
 
 from __future__ import annotations
 
 import argparse
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -127,6 +131,7 @@ def export(checkpoint: str | Path, out: str | Path, which: str = "best") -> Path
         "state_dict": net_state_dict(ckpt["state_dict"]),
         "scale": config.get("dataset", {}).get("scale", {}),
         "postprocess": config.get("postprocess"),
+        "motion": run_motion_config(config),
         "source": str(source),
     }
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -154,33 +159,52 @@ def is_export_file(path: str | Path) -> bool:
     return Path(path).suffix == ".pt" and Path(path).is_file()
 
 
-def load_inference(
-    path: str | Path, which: str = "best"
-) -> tuple[nn.Module, dict[str, Any], dict[str, Any] | None]:
-    """(network in eval mode, its ``dataset.scale``, its ``postprocess`` config node) from an
-    export file, checkpoint or run dir.
+#: the estimator of runs written before runs recorded theirs: the code defaults, which are
+#: conf/motion's default (tested)
+DEFAULT_MOTION = {"_target_": "multibody.motion.PartMotionEstimator"}
 
-    The node is the run's resolved ``postprocess`` (conf/postprocess: a ``_target_`` dict that
-    ``instantiate`` turns into a ``(points, masks) -> masks`` callable), or None when the run
-    scored the slots as they are. It is left to the caller to build, so that a run whose
-    post-process no longer exists still loads its network.
-    """
+
+def run_motion_config(config: dict[str, Any]) -> dict[str, Any] | None:
+    """A run config's ``motion`` node; the default estimator where the run predates it."""
+    return config["motion"] if "motion" in config else dict(DEFAULT_MOTION)
+
+
+@dataclass(frozen=True)
+class Inference:
+    """What :func:`load_inference` gives: the network in eval mode, its ``dataset.scale``,
+    and the run's ``postprocess`` and ``motion`` config nodes (``_target_`` dicts, or None).
+
+    The nodes are left to the caller to build, so that a run whose post-process or estimator
+    no longer exists still loads its network."""
+
+    net: nn.Module
+    scale: dict[str, Any]
+    postprocess: dict[str, Any] | None
+    motion: dict[str, Any] | None
+
+
+def load_inference(path: str | Path, which: str = "best") -> Inference:
+    """The network and inference configs (:class:`Inference`) of an export file, checkpoint
+    or run dir. ``postprocess`` is conf/postprocess's node (``instantiate`` gives a
+    ``(points, masks) -> masks`` callable), None when the run scored the slots as they are."""
     if is_export_file(path):
         payload = read_export(path)
         net_config, weights = payload["net_config"], payload["state_dict"]
         scale, postprocess = payload["scale"], payload.get("postprocess")
+        motion = payload["motion"] if "motion" in payload else dict(DEFAULT_MOTION)
     else:
         ckpt = read_checkpoint(resolve_checkpoint(path, which))
         config = ckpt[CONFIG_KEY]
         net_config, weights = config["model"]["net"], net_state_dict(ckpt["state_dict"])
         scale, postprocess = config.get("dataset", {}).get("scale", {}), config.get("postprocess")
-    return build_net(net_config, weights), scale, postprocess
+        motion = run_motion_config(config)
+    return Inference(build_net(net_config, weights), scale, postprocess, motion)
 
 
 def load_network(path: str | Path, which: str = "best") -> tuple[nn.Module, dict[str, Any]]:
     """(network in eval mode, its ``dataset.scale``) from an export file, checkpoint or run dir."""
-    net, scale, _ = load_inference(path, which)
-    return net, scale
+    loaded = load_inference(path, which)
+    return loaded.net, loaded.scale
 
 
 def run_dataset(run_dir: str | Path, split: str, root_dir: str | Path = ".") -> Any:

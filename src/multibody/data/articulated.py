@@ -2,8 +2,8 @@
 
 ``generate(out, scenes, seed)`` writes ``<out>/mbs-sapien/`` exactly as
 :mod:`multibody.data.sapien` reads it (``meta.json``, ``data/%06d.npz``) plus a simulated
-imperfect unsupervised flow estimate in OGC's ``flow_preds`` layout (all six ``view_sel``
-pairs) and ``categories.json`` (scene id -> category, not part of the published layout).
+imperfect unsupervised flow estimate in OGC's ``flow_preds`` layout (all 12 ordered frame
+pairs, OGC's six ``view_sel`` pairs first) and ``categories.json`` (scene id -> category, not part of the published layout).
 
 Each scene is one object of 2 to 6 rigid parts joined by revolute and prismatic joints, built
 from trimesh primitives with randomised proportions, normalised to a bounding-box diagonal of
@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from multibody.data.flow_preds import DEFAULT_VIEW_SEL, write_scene_flows, write_view_sel
+from multibody.data.flow_preds import ALL_VIEW_SEL, write_scene_flows, write_view_sel
 from multibody.data.meshes import (
     PartSampler,
     axis_angle,
@@ -771,7 +771,8 @@ def write_rigid_scene(
     pc, segm = render(PartSampler(meshes), poses, cams, num_points, min_points_per_part, rng)
     path = write_scene(folder, scene_id, pc, segm, cams, poses)
     flows = []
-    for a, b in DEFAULT_VIEW_SEL:
+    # OGC's six pairs draw first, so their flow is that of data written with those six only
+    for a, b in ALL_VIEW_SEL:
         # bleeding draws only when on, so the default data's random streams are unchanged
         moving = segm[a]
         if noise.bleed_radius > 0:
@@ -861,7 +862,7 @@ class RigidSceneWriter:
 
     def finish(self) -> Path:
         """Write ``meta.json``, ``categories.json`` and the flow index; returns the folder."""
-        write_view_sel(self.folder, self.flow_method, DEFAULT_VIEW_SEL)
+        write_view_sel(self.folder, self.flow_method, ALL_VIEW_SEL)
         (self.folder / "meta.json").write_text(json.dumps(self.meta))
         (self.folder / "categories.json").write_text(json.dumps(self.categories, indent=0))
         return self.folder

@@ -31,6 +31,11 @@ from multibody.fileio import atomic_write
 
 #: OGC's default pair order for 4-frame scenes.
 DEFAULT_VIEW_SEL: list[list[int]] = [[0, 1], [1, 0], [1, 2], [2, 1], [2, 3], [3, 2]]
+#: every ordered pair of 4 frames, OGC's six first: the pairs on which the paper's authors and
+#: MultiBodySync score motion on SAPIEN
+ALL_VIEW_SEL: list[list[int]] = [
+    *DEFAULT_VIEW_SEL, [0, 2], [2, 0], [0, 3], [3, 0], [1, 3], [3, 1]
+]
 
 
 def _method_dir(root: Path, method: str) -> Path:
@@ -84,7 +89,9 @@ def read_pair_flow(
     view_sel = read_view_sel(root, method)
     if (k, l) not in view_sel:
         raise DataFormatError(
-            f"{_method_dir(root, method)}.json has no pair ({k}, {l}); view_sel = {view_sel}"
+            f"{_method_dir(root, method)}.json has no pair ({k}, {l}); view_sel = {view_sel}. "
+            "Test time scores motion on dataset.datamodule.test_motion_pairs from this flow: "
+            "write flow for those pairs, or set test_motion_pairs to pairs the files hold"
         )
     path = scene_flow_path(root, method, scene)
     flows = load_npy(path, "precomputed flow")

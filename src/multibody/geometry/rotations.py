@@ -185,6 +185,14 @@ def apply_rigid(points: torch.Tensor, rot: torch.Tensor, trans: torch.Tensor) ->
     return moved + trans[:, :, None, :]
 
 
+def part_residuals(
+    points: torch.Tensor, target: torch.Tensor, rot: torch.Tensor, trans: torch.Tensor
+) -> torch.Tensor:
+    """|| R_s p_i + t_s - p'_i || for every part and point: points, target (B, N, 3),
+    rot (B, S, 3, 3), trans (B, S, 3) -> (B, S, N)."""
+    return (apply_rigid(points, rot, trans) - target.unsqueeze(1)).norm(dim=-1)
+
+
 def compose_rigid(
     rot2: torch.Tensor, trans2: torch.Tensor, rot1: torch.Tensor, trans1: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:

@@ -132,8 +132,28 @@ def knn(query: torch.Tensor, support: torch.Tensor, k: int) -> tuple[torch.Tenso
     _check_points("knn: support", support)
     if not 1 <= k <= support.shape[1]:
         raise ValueError(f"knn: k must be in [1, N={support.shape[1]}], got {k}")
-    sq, idx = pairwise_sq_dist(query, support).topk(k, dim=-1, largest=False, sorted=True)
-    return sq.sqrt(), idx
+    b, n = support.shape[:2]
+    # in row chunks of CHUNK_BYTES: one chunk for training-sized clouds, bounded memory for
+    # 8192-point KITTI-SF pairs
+    parts = [pairwise_sq_dist(query[:, rows], support).topk(k, dim=-1, largest=False,
+                                                             sorted=True)
+             for rows in row_chunks(query.shape[1], b * n * query.element_size())]
+    sq = torch.cat([p.values for p in parts], dim=1)
+    return sq.sqrt(), torch.cat([p.indices for p in parts], dim=1)
+
+
+def nearest_index(query: torch.Tensor, support: torch.Tensor) -> torch.Tensor:
+    """Index of each query point's nearest support point, in row chunks of :data:`CHUNK_BYTES`
+    (memory O(N) per chunk row, not the O(P N) of :func:`knn`'s full distance matrix).
+
+    query: (B, P, 3), support: (B, N, 3) -> (B, P) long.
+    """
+    _check_points("nearest_index: query", query)
+    _check_points("nearest_index: support", support)
+    b, n = support.shape[:2]
+    return torch.cat([pairwise_sq_dist(query[:, rows], support).argmin(dim=-1)
+                      for rows in row_chunks(query.shape[1], b * n * query.element_size())],
+                     dim=1)
 
 
 def ball_query(

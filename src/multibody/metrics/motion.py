@@ -1,18 +1,20 @@
-"""Per-part rigid motion errors of the motion head, and the EPE3D of the flow they imply.
+"""Per-part rigid motion errors against the ground-truth part motions.
 
-Not part of OGC's protocol (OGC has no motion head); the definitions are ours:
+Not part of OGC's protocol (OGC scores flow only, :mod:`multibody.metrics.flow`); the
+definitions are ours:
 
 - GT motion of each GT part: weighted Kabsch on ``(pc1, pc1 + gt_flow)`` over the part's points
   (exact for rigid GT flow).
 - Each GT part is matched to one slot by Hungarian matching on the IoU of the argmax masks (as
   for mIoU); parts left unmatched (more parts than slots) or smaller than ``min_part_points``
   (rotation undefined) are not scored.
-- RotErr: geodesic angle in degrees between GT and predicted rotation; TransErr: Euclidean
-  distance of the translations (in the frame's coordinates, so it mixes in rotation error
-  times the distance to the origin, as is usual for ``p' = R p + t``). Both averaged over all
-  scored parts of the dataset.
-- MotionEPE3D: mean over frames of the mean point error of the flow implied by masks and
-  motions, ``sum_s m_s (R_s p + t_s) - p``, against the GT flow.
+- RotErr / RotErrMedian: mean / median over all scored parts of the dataset of the geodesic
+  angle in degrees between GT and predicted rotation; TransErr: mean Euclidean distance of
+  the translations (in the frame's coordinates, so it mixes in rotation error times the
+  distance to the origin, as is usual for ``p' = R p + t``).
+
+The flow that masks and motions imply is scored by :class:`SceneFlowMetrics` on
+``multibody.geometry.rotations.rigid_flow``.
 """
 
 from __future__ import annotations
@@ -20,9 +22,10 @@ from __future__ import annotations
 import torch
 from scipy.optimize import linear_sum_assignment
 from torchmetrics import Metric
+from torchmetrics.utilities import dim_zero_cat
 
 from multibody.geometry.kabsch import weighted_kabsch
-from multibody.geometry.rotations import geodesic_angle, rigid_flow
+from multibody.geometry.rotations import geodesic_angle
 from multibody.metrics.segmentation import check_segmentation_inputs, contingency
 
 
@@ -57,10 +60,10 @@ def match_parts_to_slots(masks: torch.Tensor, labels: torch.Tensor) -> torch.Ten
 
 
 class MotionMetrics(Metric):
-    """Mean per-part rotation error (degrees), translation error, and EPE3D of the implied flow.
+    """Mean and median per-part rotation error (degrees) and mean translation error.
 
     ``update(masks (B, N, S), rot (B, S, 3, 3), trans (B, S, 3), pc1 (B, N, 3),
-    gt_flow (B, N, 3), gt_labels (B, N))``; ``compute() -> {RotErr, TransErr, MotionEPE3D}``.
+    gt_flow (B, N, 3), gt_labels (B, N))``; ``compute() -> {RotErr, RotErrMedian, TransErr}``.
     """
 
     full_state_update = False
@@ -72,10 +75,10 @@ class MotionMetrics(Metric):
         if min_part_points < 1:
             raise ValueError(f"min_part_points must be >= 1, got {min_part_points}")
         self.min_part_points = int(min_part_points)
-        for name in ("rot_err_sum", "trans_err_sum", "epe_sum"):
-            self.add_state(name, default=torch.tensor(0.0, dtype=torch.float64),
-                           dist_reduce_fx="sum")
-        self.add_state("parts", default=torch.tensor(0), dist_reduce_fx="sum")
+        # per scored part, for the median; a few numbers per frame
+        self.add_state("rot_errs", default=[], dist_reduce_fx="cat")
+        self.add_state("trans_err_sum", default=torch.tensor(0.0, dtype=torch.float64),
+                       dist_reduce_fx="sum")
         self.add_state("frames", default=torch.tensor(0), dist_reduce_fx="sum")
 
     def update(self, masks: torch.Tensor, rot: torch.Tensor, trans: torch.Tensor,
@@ -102,19 +105,19 @@ class MotionMetrics(Metric):
         pred_trans = trans.gather(1, slot[..., None].expand(-1, -1, 3))
         rot_err = torch.rad2deg(geodesic_angle(gt_rot, pred_rot))
         trans_err = torch.linalg.vector_norm(gt_trans - pred_trans, dim=-1)
-        self.rot_err_sum += rot_err[scored].sum()
+        self.rot_errs.append(rot_err[scored])
         self.trans_err_sum += trans_err[scored].sum()
-        self.parts += int(scored.sum())
-        flow = rigid_flow(pc1, masks, rot, trans)
-        self.epe_sum += torch.linalg.vector_norm(flow - gt_flow, dim=-1).mean(dim=1).sum()
         self.frames += b
 
     def compute(self) -> dict[str, float]:
         if int(self.frames) == 0:
             raise ValueError("MotionMetrics.compute() called before any update()")
-        parts = int(self.parts)
+        errs = dim_zero_cat(self.rot_errs) if len(self.rot_errs) else torch.zeros(0)
+        if not len(errs):
+            return {"RotErr": float("nan"), "RotErrMedian": float("nan"), "TransErr": float("nan")}
         return {
-            "RotErr": float(self.rot_err_sum) / parts if parts else float("nan"),
-            "TransErr": float(self.trans_err_sum) / parts if parts else float("nan"),
-            "MotionEPE3D": float(self.epe_sum / self.frames),
+            "RotErr": float(errs.mean()),
+            # the lower of the two middle values for an even count, as torch.median
+            "RotErrMedian": float(errs.median()),
+            "TransErr": float(self.trans_err_sum) / len(errs),
         }

@@ -91,7 +91,7 @@ def train_motion_head(net: nn.Module, loader: DataLoader, loss_cfg: DictConfig, 
 @torch.no_grad()
 def motion_errors(net: nn.Module, loader: DataLoader, num_slots: int,
                   max_batches: int | None = None) -> dict[str, float]:
-    """RotErr (degrees), TransErr and MotionEPE3D of the motion head on GT masks."""
+    """RotErr, RotErrMedian (degrees) and TransErr of the motion head on GT masks."""
     net.eval()
     metric = MotionMetrics()
     for batch in itertools.islice(loader, max_batches):

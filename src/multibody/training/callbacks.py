@@ -9,8 +9,7 @@ import lightning as L
 import torch
 from torch.utils.data import DataLoader, Subset
 
-from multibody.geometry.rotations import rigid_flow
-from multibody.training.losses import part_residuals
+from multibody.geometry.rotations import part_residuals, rigid_flow
 from multibody.training.module import MultibodyModule
 
 log = logging.getLogger(__name__)

@@ -16,18 +16,9 @@ from scipy.optimize import linear_sum_assignment
 from torch import nn
 
 from multibody.geometry.kabsch import weighted_kabsch
-from multibody.geometry.rotations import apply_rigid
+from multibody.geometry.rotations import apply_rigid, part_residuals
 from multibody.geometry.sampling import gather_points, knn
 from multibody.geometry.so3 import icosahedral_group, nearest_anchor
-
-
-def part_residuals(
-    points: torch.Tensor, target: torch.Tensor, rot: torch.Tensor, trans: torch.Tensor
-) -> torch.Tensor:
-    """|| R_s p_i + t_s - p'_i || for every part and point: points, target (B, N, 3),
-    rot (B, S, 3, 3), trans (B, S, 3) -> (B, S, N)."""
-    return (apply_rigid(points, rot, trans) - target.unsqueeze(1)).norm(dim=-1)
-
 
 _DYNAMIC_FORMS = ("mixture", "per_slot")
 

@@ -9,11 +9,13 @@ import lightning as L
 import torch
 from torch import nn
 
+from multibody.data.common import PairDataModule
 from multibody.flow import FlowMemory
 from multibody.geometry.kabsch import weighted_kabsch
 from multibody.geometry.rotations import invert_rigid, rigid_flow
 from multibody.metrics import MotionMetrics, SceneFlowMetrics, SegmentationMetrics
 from multibody.models.ensemble import ensemble_rotations, rotation_ensemble_masks
+from multibody.motion import PartMotionEstimator
 from multibody.training.checkpoint_io import config_differences, restore_rng_state, rng_state
 from multibody.training.losses import SupervisedLoss, UnsupervisedLoss
 
@@ -25,11 +27,28 @@ def reverse_pair_index(pairs: Sequence[Any]) -> torch.Tensor:
     return torch.tensor([position.get((p.scene, p.l, p.k), -1) for p in pairs], dtype=torch.long)
 
 
+#: metric groups of each evaluated split, and the prefix of their keys: validation scores the
+#: segmentation and the motion head only (no cold-start flow to read or fit per epoch); test
+#: also the motion estimator's refined motions (no prefix) and the cold-start flow they start
+#: from
+METRIC_GROUPS = {
+    "val": {"seg": "", "head_flow": "head_", "head_motion": "head_"},
+    "test": {"seg": "", "flow": "", "motion": "", "cold_flow": "cold_",
+             "head_flow": "head_", "head_motion": "head_"},
+}
+
+
 class MultibodyModule(L.LightningModule):
     """Trains ``net`` with the unsupervised strategy of the paper (or supervised, ``ours_sup``).
 
     The flow memory is created in :meth:`setup` from the training split; the cold-start,
     online-update and consensus callbacks (``multibody.training.callbacks``) act on it.
+
+    At test, ``motion_estimator`` (conf/motion) turns the predicted masks and the cold-start
+    flow of each motion pair (``cold_flow``, the run's flow source) into per-part motions and
+    a refined flow: those are the test's ``EPE3D``, ``RotErr`` ...; the cold-start flow's own
+    scores are ``cold_*`` and the motion head's ``head_*``. Without an estimator the head's
+    motions are the test's motions too.
     """
 
     def __init__(
@@ -44,8 +63,15 @@ class MultibodyModule(L.LightningModule):
         mask_postprocess: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
         eval_rotations: int = 1,
         eval_rotation_seed: int = 0,
+        motion_estimator: PartMotionEstimator | None = None,
+        cold_flow: Callable[[dict, Any], torch.Tensor] | None = None,
     ) -> None:
         super().__init__()
+        if motion_estimator is not None and cold_flow is None:
+            raise ValueError("MultibodyModule: a motion_estimator refines a cold-start flow, so "
+                             "it needs cold_flow (a flow source, conf/flow_source)")
+        self.motion_estimator = motion_estimator
+        self.cold_flow = cold_flow
         self.net = net
         self.loss = loss
         self.optimizer_factory = optimizer
@@ -65,18 +91,16 @@ class MultibodyModule(L.LightningModule):
         self.consensus: Any = None
         # the resolved run config, stored in checkpoints so that a mismatching config is caught
         self.run_config: dict | None = None
-        self.metrics = nn.ModuleDict(
-            {
-                f"{split}_{kind}": metric
-                for split in ("val", "test")
-                for kind, metric in (
-                    ("seg", SegmentationMetrics(ignore_npoint_thresh=ignore_npoint_thresh,
-                                                **(seg_metric_options or {}))),
-                    ("flow", SceneFlowMetrics(threshold=flow_threshold)),
-                    ("motion", MotionMetrics()),
-                )
-            }
-        )
+        def metric(kind: str) -> nn.Module:
+            if kind == "seg":
+                return SegmentationMetrics(ignore_npoint_thresh=ignore_npoint_thresh,
+                                           **(seg_metric_options or {}))
+            if kind.endswith("flow"):
+                return SceneFlowMetrics(threshold=flow_threshold)
+            return MotionMetrics()
+
+        self.metrics = nn.ModuleDict({f"{split}_{kind}": metric(kind)
+                                      for split, kinds in METRIC_GROUPS.items() for kind in kinds})
         self.test_results: dict[str, float] = {}
         # index of the reverse pair (l, k) of every training pair (k, l), -1 if absent
         self.reverse_pairs: torch.Tensor | None = None
@@ -195,7 +219,9 @@ class MultibodyModule(L.LightningModule):
         flow, kabsch, beta = self._frame_signal(pc2, flow, out["masks2"][rows], rot, trans)
         return {"rows": rows, "flow": flow, "kabsch": kabsch, "beta": beta}
 
-    def _evaluate(self, batch: dict, split: str, seg: bool = True, motion: bool = True) -> None:
+    def _evaluate(self, batch: dict, split: str, seg: bool = True, motion: bool = True,
+                  dataset: str | None = None) -> None:
+        """Update ``split``'s metrics on a batch of ``dataset`` (default: ``split``)."""
         out = self.net(batch["pc1"], batch["pc2"])
         if seg:
             masks = out["masks1"]
@@ -207,17 +233,30 @@ class MultibodyModule(L.LightningModule):
             self.metrics[f"{split}_seg"].update_from_batch(masks, batch)
         if not motion:
             return
-        pred_flow = rigid_flow(batch["pc1"], out["masks1"], out["rot"], out["trans"])
-        self.metrics[f"{split}_flow"].update(pred_flow, batch["flow"])
-        self.metrics[f"{split}_motion"].update(
-            out["masks1"], out["rot"], out["trans"], batch["pc1"], batch["flow"], batch["segm1"]
-        )
+        pc1, gt_flow, masks1 = batch["pc1"], batch["flow"], out["masks1"]
+        head = {"rot": out["rot"], "trans": out["trans"],
+                "flow": rigid_flow(pc1, masks1, out["rot"], out["trans"])}
+        motions = {"head_": head}
+        if f"{split}_flow" in self.metrics:
+            motions[""] = head
+            if self.cold_flow is not None:
+                cold = self.cold_flow(batch, self.trainer.datamodule.dataset(dataset or split))
+                self.metrics[f"{split}_cold_flow"].update(cold, gt_flow)
+                if self.motion_estimator is not None:
+                    motions[""] = self.motion_estimator(pc1, batch["pc2"], cold, masks1,
+                                                        out["masks2"])
+        for prefix, result in motions.items():
+            self.metrics[f"{split}_{prefix}flow"].update(result["flow"], gt_flow)
+            self.metrics[f"{split}_{prefix}motion"].update(
+                masks1, result["rot"], result["trans"], pc1, gt_flow, batch["segm1"])
 
     def _log_epoch(self, split: str) -> dict[str, float]:
         results: dict[str, float] = {}
-        for kind in ("seg", "flow", "motion"):
+        for kind, prefix in METRIC_GROUPS[split].items():
             metric = self.metrics[f"{split}_{kind}"]
-            results.update({k: float(v) for k, v in metric.compute().items()})
+            if kind == "cold_flow" and int(metric.frames) == 0:
+                continue  # no cold-start flow source
+            results.update({prefix + k: float(v) for k, v in metric.compute().items()})
             metric.reset()
         self.log_dict(
             {f"{split}/{k}": v for k, v in results.items()},
@@ -239,8 +278,10 @@ class MultibodyModule(L.LightningModule):
         # on which flow and motion are scored (PairDataModule)
         loaders = self._trainer.test_dataloaders if self._trainer is not None else None
         separate = isinstance(loaders, list | tuple) and len(loaders) > 1
+        motion_loader = separate and dataloader_idx == 1
         self._evaluate(batch, "test", seg=dataloader_idx == 0,
-                       motion=not separate or dataloader_idx == 1)
+                       motion=not separate or motion_loader,
+                       dataset=PairDataModule.TEST_MOTION if motion_loader else "test")
 
     def on_test_epoch_end(self) -> None:
         self.test_results = self._log_epoch("test")

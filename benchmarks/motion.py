@@ -1,0 +1,147 @@
+"""Motion estimation on the generated articulated test split, all 12 ordered frame pairs.
+
+Usage: ``python benchmarks/motion.py [--data data/articulated_small] [--run RUN_DIR]
+[--split test] [--threads 2]``. For the ground-truth part masks, and for the masks of a
+trained run's checkpoint (``--run``: a train.py run directory, default the newest run under
+``logs/train/runs`` trained on that data; none found: ground-truth masks only), it scores
+each motion estimator on the cold-start flow of the data (``flow_preds/flowstep3d``): the
+EPE3D of the flow it implies, and the mean and median rotation error (degrees) of its part
+motions against the ground-truth ones (``multibody.metrics``). The cold-start flow's own
+EPE3D is the reference; with a run, the motion head's motions are scored too.
+
+The data is generated first if missing (``make data``'s command). The last line printed is
+JSON: ``{"cold_EPE3D": e, "gt_masks": {estimator: {EPE3D, RotErr, RotErrMedian}},
+"run_masks": {...}, "run": path}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+
+from multibody.data.flow_preds import ALL_VIEW_SEL
+from multibody.data.generate import main as generate
+from multibody.data.sapien import SapienDataset
+from multibody.export import load_inference
+from multibody.geometry.rotations import rigid_flow
+from multibody.metrics import MotionMetrics, SceneFlowMetrics
+from multibody.motion import PartMotionEstimator
+
+ROOT = Path(__file__).resolve().parents[1]
+#: the estimators compared: conf/motion's default first, then its variants
+ESTIMATORS = {
+    "icp_reassign": {},
+    "icp": {"reassign": False},
+    "oa_icp_reassign": {"method": "oa_icp"},
+    "oa_icp_ogc": {"method": "oa_icp", "reassign": False},
+    "kabsch_reassign": {"method": "kabsch"},
+    "kabsch_robust": {"method": "kabsch", "reassign": False},
+    "kabsch_plain": {"method": "kabsch", "reassign": False, "robust_iters": 0},
+}
+BATCH = 16
+
+
+def newest_run(data: Path) -> Path | None:
+    """The newest train.py run under logs/train/runs whose data root is ``data``."""
+    runs = sorted((ROOT / "logs" / "train" / "runs").glob("*/.hydra/config.yaml"),
+                  key=lambda p: p.stat().st_mtime)
+    for config in reversed(runs):
+        cfg = OmegaConf.load(config)
+        root = str(cfg.dataset.datamodule.get("root", ""))
+        if Path(root.replace("${paths.data_dir}", str(ROOT / "data"))).resolve() == data \
+                and any((config.parent.parent / "checkpoints").glob("*.ckpt")):
+            return config.parent.parent
+    return None
+
+
+def batches(dataset: SapienDataset):
+    for start in range(0, len(dataset), BATCH):
+        items = [dataset[i] for i in range(start, min(start + BATCH, len(dataset)))]
+        batch = {k: torch.stack([x[k] for x in items]) for k in ("pc1", "pc2", "flow", "segm1",
+                                                                  "segm2")}
+        batch["cold"] = torch.stack([torch.as_tensor(dataset.load_precomputed_flow(start + i))
+                                     for i in range(len(items))])
+        yield batch
+
+
+def gt_masks(labels: torch.Tensor, slots: int) -> torch.Tensor:
+    return torch.nn.functional.one_hot(labels - 1, slots).float()
+
+
+def score(dataset: SapienDataset, masks_of, slots: int, with_head: bool) -> dict:
+    """Each estimator's EPE3D / RotErr / RotErrMedian over the split, masks from ``masks_of``
+    (batch -> masks1, masks2, head motions or None)."""
+    metrics = {name: (SceneFlowMetrics(), MotionMetrics())
+               for name in [*ESTIMATORS, *(["head"] if with_head else [])]}
+    seconds = dict.fromkeys(metrics, 0.0)
+    for batch in batches(dataset):
+        masks1, masks2, head = masks_of(batch)
+        for name, (flow_metric, motion_metric) in metrics.items():
+            start = time.perf_counter()
+            if name == "head":
+                out = {**head, "flow": rigid_flow(batch["pc1"], masks1, head["rot"],
+                                                  head["trans"])}
+            else:
+                out = PartMotionEstimator(**ESTIMATORS[name])(
+                    batch["pc1"], batch["pc2"], batch["cold"], masks1, masks2)
+            seconds[name] += time.perf_counter() - start
+            flow_metric.update(out["flow"], batch["flow"])
+            motion_metric.update(masks1, out["rot"], out["trans"], batch["pc1"], batch["flow"],
+                                 batch["segm1"])
+    return {name: {"EPE3D": round(f.compute()["EPE3D"], 5),
+                   **{k: round(v, 2) for k, v in m.compute().items() if k != "TransErr"},
+                   "seconds_per_pair": round(seconds[name] / len(dataset), 4)}
+            for name, (f, m) in metrics.items()}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=ROOT / "data" / "articulated_small")
+    parser.add_argument("--run", type=Path, default=None)
+    parser.add_argument("--split", default="test", choices=["val", "test"])
+    parser.add_argument("--threads", type=int, default=2)
+    args = parser.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    data = args.data.resolve()
+    if not (data / "mbs-sapien" / "meta.json").is_file():
+        generate(["articulated", "--out", str(data), "--scenes", "120", "--seed", "0"])
+    dataset = SapienDataset(data, split=args.split, subset="mbs-sapien", view_pairs=ALL_VIEW_SEL)
+    cold = SceneFlowMetrics()
+    for batch in batches(dataset):
+        cold.update(batch["cold"], batch["flow"])
+    result: dict = {"pairs": len(dataset), "cold_EPE3D": round(cold.compute()["EPE3D"], 5)}
+    slots = int(max(int(dataset[i]["segm1"].max()) for i in range(len(dataset))))
+    result["gt_masks"] = score(
+        dataset, lambda b: (gt_masks(b["segm1"], slots), gt_masks(b["segm2"], slots), None),
+        slots, with_head=False)
+    run = args.run or newest_run(data)
+    if run is not None:
+        net = load_inference(run).net
+
+        @torch.no_grad()
+        def predicted(batch):
+            out = net(batch["pc1"], batch["pc2"])
+            return out["masks1"], out["masks2"], {"rot": out["rot"], "trans": out["trans"]}
+
+        result["run"] = str(run)
+        result["run_masks"] = score(dataset, predicted, slots, with_head=True)
+    else:
+        print("no trained run on this data found (pass --run): ground-truth masks only")
+    print(f"command: python benchmarks/motion.py --data {args.data} --split {args.split} "
+          + (f"--run {run} " if run else "") + f"--threads {args.threads}")
+    for masks in ("gt_masks", "run_masks"):
+        for name, row in result.get(masks, {}).items():
+            print(f"{masks:9s} {name:20s} " + "  ".join(f"{k} {v}" for k, v in row.items()))
+    print(f"cold-start flow EPE3D {result['cold_EPE3D']} on {result['pairs']} pairs")
+    print(json.dumps(result))
+    return result
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
