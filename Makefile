@@ -29,6 +29,7 @@ bench:
 	$(BIN)/python benchmarks/generate_speed_scenes.py
 	$(BIN)/python benchmarks/postprocess.py
 	$(BIN)/python benchmarks/baselines.py
+	$(BIN)/python benchmarks/motion.py
 
 baselines: install
 	bash scripts/baselines.sh

@@ -7,17 +7,22 @@ trained run's checkpoint (``--run``: a train.py run directory, default the newes
 each motion estimator on the cold-start flow of the data (``flow_preds/flowstep3d``): the
 EPE3D of the flow it implies, and the mean and median rotation error (degrees) of its part
 motions against the ground-truth ones (``multibody.metrics``). The cold-start flow's own
-EPE3D is the reference; with a run, the motion head's motions are scored too.
+EPE3D is the reference. With a run, the motion head is scored too: on the run's masks, on
+the ground-truth masks (``head_gt_masks``), and on each test pair's frame 1 rotated by 5, 10
+and 20 degrees about a random axis as its own frame 2 (``head_small_rotations``: the head's
+mean rotation error against that of predicting the identity, which is the angle itself).
 
 The data is generated first if missing (``make data``'s command). The last line printed is
 JSON: ``{"cold_EPE3D": e, "gt_masks": {estimator: {EPE3D, RotErr, RotErrMedian}},
-"run_masks": {...}, "run": path}``.
+"run_masks": {...}, "head_gt_masks": {...}, "head_small_rotations": {angle: {head, identity}},
+"run": path}``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -29,7 +34,7 @@ from multibody.data.flow_preds import ALL_VIEW_SEL
 from multibody.data.generate import main as generate
 from multibody.data.sapien import SapienDataset
 from multibody.export import load_inference
-from multibody.geometry.rotations import rigid_flow
+from multibody.geometry.rotations import axis_angle_to_matrix, rigid_flow
 from multibody.metrics import MotionMetrics, SceneFlowMetrics
 from multibody.motion import PartMotionEstimator
 
@@ -45,6 +50,7 @@ ESTIMATORS = {
     "kabsch_plain": {"method": "kabsch", "reassign": False, "robust_iters": 0},
 }
 BATCH = 16
+SMALL_ANGLES = (5.0, 10.0, 20.0)
 
 
 def newest_run(data: Path) -> Path | None:
@@ -100,6 +106,38 @@ def score(dataset: SapienDataset, masks_of, slots: int, with_head: bool) -> dict
             for name, (f, m) in metrics.items()}
 
 
+def random_rotations(count: int, degrees: float, seed: int) -> torch.Tensor:
+    """``count`` rotations by ``degrees`` about uniformly random axes -> (count, 3, 3)."""
+    gen = torch.Generator().manual_seed(seed)
+    axis = torch.nn.functional.normalize(torch.randn(count, 3, generator=gen), dim=-1)
+    return axis_angle_to_matrix(axis * math.radians(degrees))
+
+
+@torch.no_grad()
+def head_on_gt_masks(net: torch.nn.Module, dataset: SapienDataset, slots: int) -> dict:
+    """The motion head's rotation errors on the ground-truth masks of the split's pairs, and
+    on frame 1 rotated by each of SMALL_ANGLES as frame 2 (against the identity's error)."""
+    pairs = MotionMetrics()
+    small = {angle: MotionMetrics() for angle in SMALL_ANGLES}
+    for index, batch in enumerate(batches(dataset)):
+        masks1, masks2 = gt_masks(batch["segm1"], slots), gt_masks(batch["segm2"], slots)
+        pc1 = batch["pc1"]
+        feats1, feats2 = net.backbone(torch.cat([pc1, batch["pc2"]])).feats.chunk(2)
+        out = net.motion_head(pc1, batch["pc2"], feats1, feats2, masks1, masks2)
+        pairs.update(masks1, out["rot"], out["trans"], pc1, batch["flow"], batch["segm1"])
+        for angle, metric in small.items():
+            rot = random_rotations(len(pc1), angle, seed=index)
+            pc2 = pc1 @ rot.transpose(1, 2)
+            feats2 = net.backbone(pc2).feats
+            out = net.motion_head(pc1, pc2, feats1, feats2, masks1, masks1)
+            metric.update(masks1, out["rot"], out["trans"], pc1, pc2 - pc1, batch["segm1"])
+    return (
+        {k: round(v, 2) for k, v in pairs.compute().items() if k != "TransErr"},
+        {f"{angle:g}": {"head_RotErr": round(m.compute()["RotErr"], 2), "identity_RotErr": angle}
+         for angle, m in small.items()},
+    )
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=ROOT / "data" / "articulated_small")
@@ -126,11 +164,13 @@ def main(argv: list[str] | None = None) -> dict:
 
         @torch.no_grad()
         def predicted(batch):
-            out = net(batch["pc1"], batch["pc2"])
+            out = net(batch["pc1"], batch["pc2"], batch["cold"])
             return out["masks1"], out["masks2"], {"rot": out["rot"], "trans": out["trans"]}
 
         result["run"] = str(run)
         result["run_masks"] = score(dataset, predicted, slots, with_head=True)
+        result["head_gt_masks"], result["head_small_rotations"] = head_on_gt_masks(
+            net, dataset, slots)
     else:
         print("no trained run on this data found (pass --run): ground-truth masks only")
     print(f"command: python benchmarks/motion.py --data {args.data} --split {args.split} "
@@ -138,6 +178,12 @@ def main(argv: list[str] | None = None) -> dict:
     for masks in ("gt_masks", "run_masks"):
         for name, row in result.get(masks, {}).items():
             print(f"{masks:9s} {name:20s} " + "  ".join(f"{k} {v}" for k, v in row.items()))
+    if "head_gt_masks" in result:
+        print("motion head on ground-truth masks: " + "  ".join(
+            f"{k} {v}" for k, v in result["head_gt_masks"].items()))
+        for angle, row in result["head_small_rotations"].items():
+            print(f"frame 1 rotated by {angle} deg: head RotErr {row['head_RotErr']}, "
+                  f"identity {row['identity_RotErr']}")
     print(f"cold-start flow EPE3D {result['cold_EPE3D']} on {result['pairs']} pairs")
     print(json.dumps(result))
     return result

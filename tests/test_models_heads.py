@@ -8,7 +8,7 @@ import torch
 from multibody.geometry.rotations import geodesic_angle
 from multibody.geometry.so3 import anchor_permutation, cayley_table, icosahedral_group
 from multibody.models import EPNBackbone, EquivariantMotionHead, InvariantSegHead, MultibodyNet
-from multibody.models.motion_head import masked_pool
+from multibody.models.motion_head import soft_centroids
 
 LAYERS = [
     {"channels": 6, "stride": 2, "radius": 1.0, "neighbors": 12},
@@ -18,12 +18,12 @@ GROUP_ELEMENTS = (3, 17, 42)
 SHIFT = torch.tensor([0.4, -0.9, 1.7], dtype=torch.float64)
 
 
-def _net(invariance="point", readout="local", handedness=False):
+def _net(invariance="point", handedness=False):
     torch.manual_seed(0)
     bb = EPNBackbone(0.3, LAYERS)
     seg = InvariantSegHead(bb.level_dims, 4, invariance=invariance, embed_dim=16, ffn_dim=32,
                            handedness=handedness)
-    motion = EquivariantMotionHead(bb.out_dim, proj_dim=8, readout=readout)
+    motion = EquivariantMotionHead(bb.out_dim, proj_dim=8, hidden_dim=16)
     return MultibodyNet(bb, seg, motion).double()
 
 
@@ -82,11 +82,11 @@ def test_masks_under_random_so3_rotation_change_far_less_than_non_equivariant():
     assert epn_err < 0.8 * plain_err, (epn_err, plain_err)
 
 
-@pytest.mark.parametrize("readout", ["local", "mean"])
-def test_motion_head_follows_group_motion(readout):
-    """frame 2 = G frame 1 + t: top candidate is G, translation follows; rotations of either
-    input compose as R(H x1, x2) = R H^T and R(x1, H x2) = H R."""
-    net = _net(readout=readout)
+def test_motion_head_follows_group_motion():
+    """frame 2 = G frame 1 + t: the untrained head's top candidate is G (the correlation term)
+    and its rotation about G (residuals start near the identity), translation follows;
+    rotations of either input compose as R(H x1, x2) = R H^T and R(x1, H x2) = H R."""
+    net = _net()
     pc1, _ = _clouds()
     group = icosahedral_group().double()
     table = cayley_table()
@@ -94,6 +94,7 @@ def test_motion_head_follows_group_motion(readout):
         pc2 = pc1 @ group[g].T + SHIFT
         out = net(pc1, pc2)
         assert (out["rot_logits"].argmax(-1) == g).all()
+        assert geodesic_angle(out["rot"], group[g].expand_as(out["rot"])).rad2deg().max() < 3
         assert torch.allclose(out["masks1"], out["masks2"], atol=1e-4)
         # t = c2 - R c1 maps the soft centroid of each part in frame 1 onto frame 2's
         c1 = (out["masks1"].transpose(1, 2) @ pc1) / out["masks1"].sum(1)[..., None]
@@ -101,37 +102,22 @@ def test_motion_head_follows_group_motion(readout):
         assert (mapped - (c1 @ group[g].T + SHIFT)).abs().max() < 1e-4
     pc1, pc2 = _clouds()
     base = net(pc1, pc2)
+    # a slot without points in a frame has constant features: its candidates tie
+    occupied = torch.stack([torch.nn.functional.one_hot(base[k].argmax(-1), 4).amax(1)
+                            for k in ("masks1", "masks2")]).all(0).bool()
+    assert occupied.sum() >= 4
     for h in GROUP_ELEMENTS:
         rh = group[h]
         moved1 = net(pc1 @ rh.T, pc2)
-        assert (moved1["rot"] - base["rot"] @ rh.T).abs().max() < 1e-4
+        assert (moved1["rot"] - base["rot"] @ rh.T)[occupied].abs().max() < 1e-4
         # logits of candidate g' = g h^-1 equal the old logits of g
         inv = anchor_permutation(h)  # idx(R_h^T R_a)
         assert (moved1["rot_logits"] - base["rot_logits"][..., table[:, h]]).abs().max() < 1e-4
         moved2 = net(pc1, pc2 @ rh.T + SHIFT)
-        assert (moved2["rot"] - rh @ base["rot"]).abs().max() < 1e-4
+        assert (moved2["rot"] - rh @ base["rot"])[occupied].abs().max() < 1e-4
         assert (moved2["rot_logits"] - base["rot_logits"][..., inv]).abs().max() < 1e-4
-        assert (moved2["trans"] - (base["trans"] @ rh.T + SHIFT)).abs().max() < 1e-4
-
-
-def test_local_readout_averages_only_the_shell_around_the_best_candidate():
-    head = EquivariantMotionHead(4, proj_dim=4, readout="local")
-    group = icosahedral_group()
-    for g in (0, 29, 41):
-        angles = geodesic_angle(group[head.shell[g]], group[g].expand(13, 3, 3)).rad2deg()
-        assert sorted(angles.round().tolist()) == [0.0] + [72.0] * 12
-        peaked = torch.full((1, 1, 60), -50.0)
-        peaked[..., g] = 50.0
-        assert torch.allclose(head.read_rotation(peaked)[0, 0], group[g], atol=1e-5)
-        # far candidates are ignored: only the shell enters the average
-        far = peaked.clone()
-        far[..., head.shell.new_ones(60, dtype=torch.bool).index_fill(0, head.shell[g], False)] = 49
-        assert torch.allclose(head.read_rotation(far)[0, 0], group[g], atol=1e-5)
-        # two equal shell candidates: the rotation lies halfway (36 degrees from each)
-        two = peaked.clone()
-        two[..., head.shell[g][1]] = 50.0
-        rot = head.read_rotation(two)[0, 0]
-        assert abs(float(geodesic_angle(rot, group[g]).rad2deg()) - 36.0) < 1e-3
+        moved_trans = base["trans"] @ rh.T + SHIFT
+        assert (moved2["trans"] - moved_trans)[occupied].abs().max() < 1e-4
 
 
 def test_rotation_is_proper():
@@ -142,20 +128,54 @@ def test_rotation_is_proper():
     assert (torch.det(rot) - 1).abs().max() < 1e-6
 
 
-def test_masked_pool_matches_reference(rng):
-    feats = torch.randn(2, 7, 3, 4, generator=rng)
-    masks = torch.rand(2, 7, 5, generator=rng)
-    mx = masked_pool(feats, masks, "max", 1e-6)
-    mean = masked_pool(feats, masks, "mean", 1e-6)
+def test_part_features_match_a_slow_reference(rng):
+    """V[s, a] = max over the points i whose argmax slot is s of m_is relu(W [F[i, a];
+    R_a^T (x_i - c_s)] + b), one slot and anchor at a time; zero for an empty slot."""
+    head = EquivariantMotionHead(4, proj_dim=5, hidden_dim=8).double()
+    points = torch.randn(2, 7, 3, generator=rng, dtype=torch.float64)
+    feats = torch.randn(2, 7, 60, 4, generator=rng, dtype=torch.float64)
+    masks = torch.rand(2, 7, 3, generator=rng, dtype=torch.float64).softmax(-1)
+    masks[1, :, 2] = 0.0  # slot 2 of cloud 1 holds no point
+    pooled, centroids = head.part_features(points, feats, masks)
+    torch.testing.assert_close(centroids, soft_centroids(points, masks, head.eps))
+    anchors = head.anchors.double()
     for b in range(2):
-        for s in range(5):
-            prod = masks[b, :, s, None, None] * feats[b]
-            assert torch.allclose(mx[b, s], prod.max(0).values)
-            assert torch.allclose(mean[b, s], prod.sum(0) / masks[b, :, s].sum(), atol=1e-5)
+        for s in range(3):
+            c = (masks[b, :, s, None] * points[b]).sum(0) / (masks[b, :, s].sum() + head.eps)
+            for a in (0, 29, 59):
+                rel = (points[b] - c) @ anchors[a]  # rows R_a^T (x_i - c)
+                h = head.point(torch.cat([feats[b, :, a], rel], dim=-1)).relu()
+                own = masks[b].argmax(-1) == s
+                ref = ((masks[b, own, s, None] * h[own]).max(0).values if own.any()
+                       else torch.zeros_like(pooled[b, s, a]))
+                torch.testing.assert_close(pooled[b, s, a], ref)
 
 
-def test_single_anchor_motion_head_regresses_quaternion(rng):
-    head = EquivariantMotionHead(5, num_anchors=1, proj_dim=4)
+def test_matched_slots_give_the_motion_of_the_same_part():
+    """Pooling frame 2's masks in frame 1's order through ``slots2`` undoes a permutation of
+    frame 2's slots; the rotation is the candidate with the best logit."""
+    net = _net()
+    pc1, _ = _clouds()
+    pc2 = pc1 @ icosahedral_group().double()[17].T
+    with torch.no_grad():
+        both = torch.cat([pc1, pc2])
+        features = net.backbone(both)
+        feats1, feats2 = features.feats.chunk(2)
+        masks1, masks2 = net.seg_head(both, features.levels).chunk(2)
+        base = net.motion_head(pc1, pc2, feats1, feats2, masks1, masks2)
+        perm = torch.tensor([[2, 0, 3, 1], [1, 3, 0, 2]])
+        shuffled = masks2.gather(-1, perm[:, None].expand(-1, masks2.shape[1], -1))
+        slots2 = perm.argsort(-1)  # frame 1's slot s is slot slots2[s] of the shuffled masks
+        matched = net.motion_head(pc1, pc2, feats1, feats2, masks1, shuffled, slots2)
+    for key in ("rot", "trans", "rot_logits"):
+        torch.testing.assert_close(matched[key], base[key])
+    best = base["rot_logits"].argmax(-1)
+    chosen = base["rot_candidates"][torch.arange(2)[:, None], torch.arange(4)[None], best]
+    torch.testing.assert_close(base["rot"], chosen)
+
+
+def test_single_anchor_motion_head_starts_at_the_identity(rng):
+    head = EquivariantMotionHead(5, num_anchors=1, proj_dim=4, hidden_dim=8)
     feats = torch.randn(2, 9, 1, 5, generator=rng)
     masks = torch.rand(2, 9, 3, generator=rng).softmax(-1)
     pts = torch.rand(2, 9, 3, generator=rng)

@@ -26,15 +26,49 @@ def test_contract_and_gradients_reach_every_parameter(name):
     d = net.backbone.out_dim
     expect = {
         "masks1": (2, 128, 4), "masks2": (2, 128, 4), "rot": (2, 4, 3, 3), "trans": (2, 4, 3),
-        "rot_logits": (2, 4, a), "feats1": (2, 128, a, d), "feats2": (2, 128, a, d),
+        "rot_logits": (2, 4, a), "rot_candidates": (2, 4, a, 3, 3), "slots2": (2, 4),
+        "feats1": (2, 128, a, d), "feats2": (2, 128, a, d),
     }  # fmt: skip
     assert {k: tuple(v.shape) for k, v in out.items()} == expect
     target = torch.randn(3, 3, generator=gen)
-    loss = sum(v.square().mean() for k, v in out.items() if k != "rot")
+    assert (out["slots2"] == torch.arange(4)).all()  # no flow: slot s is slot s
+    loss = sum(v.square().mean() for k, v in out.items() if k not in ("rot", "slots2"))
     loss = loss + (out["rot"] - target).square().mean() + out["rot_logits"].logsumexp(-1).mean()
     loss.backward()
     dead = [n for n, p in net.named_parameters() if p.grad is None or not p.grad.abs().sum() > 0]
     assert dead == []
+
+
+class SlotShuffledSegHead(torch.nn.Module):
+    """A segmentation head whose frame-2 half (the second half of the batch) has its slots
+    reordered: ``out[..., k] = masks[..., perm[k]]``."""
+
+    def __init__(self, seg_head, perm):
+        super().__init__()
+        self.seg_head, self.perm = seg_head, perm
+
+    def forward(self, points, levels):
+        masks = self.seg_head(points, levels)
+        half = len(masks) // 2
+        return torch.cat([masks[:half], masks[half:][..., self.perm]])
+
+
+def test_a_flow_matches_the_slots_of_the_two_frames():
+    """frame 2 = frame 1 shifted, its slots reordered; flow = the shift: each slot of frame 1
+    is matched to its reordered slot, and the motion is the one of unshuffled slots."""
+    net = _instantiate("epn")
+    gen = torch.Generator().manual_seed(0)
+    pc1 = torch.rand(1, 128, 3, generator=gen)
+    pc2, flow = pc1 + torch.tensor([0.3, 0.0, 0.0]), torch.tensor([0.3, 0.0, 0.0]).expand(1, 128, 3)
+    perm = torch.tensor([2, 0, 3, 1])
+    with torch.no_grad():
+        base = net(pc1, pc2, flow)
+        net.seg_head = SlotShuffledSegHead(net.seg_head, perm)
+        shuffled = net(pc1, pc2, flow)
+    assert (base["slots2"] == torch.arange(4)).all()
+    assert (shuffled["slots2"][0] == perm.argsort()).all()
+    torch.testing.assert_close(shuffled["rot"], base["rot"])
+    torch.testing.assert_close(shuffled["trans"], base["trans"])
 
 
 def test_authors_config_instantiates():

@@ -107,6 +107,7 @@ def test_consensus_weights_change_the_loss():
         "rot": rot,
         "trans": trans,
         "rot_logits": torch.zeros(1, 2, 60),
+        "rot_candidates": rot[:, :, None],
     }
     batch = {"pc1": pts, "pc2": target}
     flow = target - pts
@@ -208,7 +209,8 @@ def test_supervised_masks_are_scored_against_one_slot_order_for_both_frames():
     batch = {"pc1": pts, "flow": torch.zeros_like(pts), "segm1": labels, "segm2": labels}
     out = {"masks1": torch.nn.functional.one_hot(slots, 3).float(),
            "rot": torch.eye(3).expand(1, 3, 3, 3), "trans": torch.zeros(1, 3, 3),
-           "rot_logits": torch.zeros(1, 3, 60)}  # fmt: skip
+           "rot_logits": torch.zeros(1, 3, 60),
+           "rot_candidates": torch.eye(3).expand(1, 3, 1, 3, 3)}  # fmt: skip
     loss = SupervisedLoss()
     same = loss(batch, {**out, "masks2": out["masks1"]})
     assert same["ce"].item() < 1e-6 and same["dice"].item() < 0.2
@@ -279,7 +281,7 @@ def test_frame_two_term_enters_l_seg():
     target = pts + rigid_flow(pts, masks, rot, trans)
     loss = UnsupervisedLoss(smooth=SmoothnessConfig(knn=2, ball=2))
     out = {"masks1": masks, "masks2": masks, "rot": rot, "trans": trans,
-           "rot_logits": torch.zeros(1, 2, 60)}  # fmt: skip
+           "rot_logits": torch.zeros(1, 2, 60), "rot_candidates": rot[:, :, None]}  # fmt: skip
     batch = {"pc1": pts, "pc2": pts}
     flow = target - pts
     alone = loss(batch, out, flow, (rot, trans), None)["seg"]
@@ -304,7 +306,7 @@ def test_smoothness_term_starts_after_the_configured_samples():
     masks = torch.rand(masks.shape, generator=torch.Generator().manual_seed(0)).softmax(-1)
     target = pts + rigid_flow(pts, masks, rot, trans)
     out = {"masks1": masks, "masks2": masks, "rot": rot, "trans": trans,
-           "rot_logits": torch.zeros(1, 2, 60)}  # fmt: skip
+           "rot_logits": torch.zeros(1, 2, 60), "rot_candidates": rot[:, :, None]}  # fmt: skip
     batch = {"pc1": pts, "pc2": target}
     early = loss(batch, out, target - pts, (rot, trans), None, samples=992)
     late = loss(batch, out, target - pts, (rot, trans), None, samples=1000)
@@ -334,7 +336,7 @@ def test_slot_usage_entropy_enters_from_the_smoothness_start_even_without_smooth
     assert slot_usage_entropy(split) > slot_usage_entropy(masks) + 0.1
     target = pts + rigid_flow(pts, masks, rot, trans)
     out = {"masks1": masks, "masks2": masks, "rot": rot, "trans": trans,
-           "rot_logits": torch.zeros(1, 2, 60)}  # fmt: skip
+           "rot_logits": torch.zeros(1, 2, 60), "rot_candidates": rot[:, :, None]}  # fmt: skip
     batch = {"pc1": pts, "pc2": target}
     totals = {
         (weight, samples): float(
@@ -408,7 +410,7 @@ def test_rigid_merge_loss_pulls_the_smaller_agreeing_slot_into_the_larger():
 def test_rigid_merge_term_enters_from_the_smoothness_start_on_both_frames():
     pts, target, masks, rot, trans = three_slot_scene()
     out = {"masks1": masks, "masks2": masks, "rot": rot, "trans": trans,
-           "rot_logits": torch.zeros(1, 3, 60)}  # fmt: skip
+           "rot_logits": torch.zeros(1, 3, 60), "rot_candidates": rot[:, :, None]}  # fmt: skip
     batch = {"pc1": pts, "pc2": target}
     # frame 2's term: the reverse flow with the inverse motions, on the same slots
     frame2 = {"rows": torch.tensor([0]), "flow": pts - target, "beta": None,

@@ -44,11 +44,11 @@ motion_head:
   _target_: multibody.models.EquivariantMotionHead
   feat_dim: 192
   num_anchors: 60
+  # width of the part features (the masked max pool of a linear layer over each point's
+  # feature and its position relative to the part centre in the anchor's frame)
   proj_dim: 128
-  pool: mean
-  # rotation from the softmax mean of all 60 candidates (mean) or from the best candidate and
-  # its 72-degree shell (local; with GT masks its mean error was higher: docs/findings.md)
-  readout: mean
+  # width of the anchor-pair MLP (score and residual rotation of each of the A x A pairs)
+  hidden_dim: 32
+  # initial temperature of the pairs' feature correlation, learned
   init_temperature: 0.1
-  hidden_dim: 64
   eps: 1.0e-6

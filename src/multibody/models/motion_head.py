@@ -1,35 +1,39 @@
 """Part-level equivariant motion head (paper Section 3.3): per-slot rotation and translation.
 
-Rotation, by a group correlation that is exactly equivariant and cheap. Per slot s and frame,
-mask-pooled features V (A, D) are projected anchor-wise (a shared D -> D' linear map keeps
-equivariance) and normalised over (A, D). If frame 2 is frame 1 moved by G = R_g, the
-backbone gives F2[a] = F1[pi_g(a)] with pi_g(a) = idx(R_g^T R_a), hence
-V2[idx(R_g R_b)] = V1[b] for all b. The score of candidate g is therefore the correlation
+Built as the authors built it, at a cost a CPU affords:
 
-    score(g) = sum_b <V1[b], V2[idx(R_g R_b)]>,
+1. **Part features.** For each slot s and anchor a, every point's feature F[i, a] together
+   with its position relative to the part's soft centre in the anchor's frame,
+   ``R_a^T (x_i - c_s)``, goes through a shared linear layer and a ReLU; the mask-weighted
+   maximum over the part's points (those whose most likely slot is s),
+   ``V_s[a] = max_i m_is h_is[a]``, is the part's feature at anchor a. If the input is rotated by a group element H, F[i, a] becomes F[i, idx(H^T R_a)] and so
+   does the relative position, so V[a] becomes V[idx(H^T R_a)]: the features stay
+   equivariant, and they see the part's shape, which the backbone's local features alone do
+   not.
+2. **Anchor pairs.** For every pair (a of frame 1, b of frame 2) an MLP of ``(V1[a], V2[b])``
+   gives a score and a residual rotation Q_ab (a quaternion). The pair proposes the motion
+   ``R_b Q_ab R_a^T``: the part seen from anchor a in frame 1 looks like the part seen from
+   anchor b in frame 2, up to Q. The residual lets the head express any rotation, not only
+   the 60 anchors' (about 40 degrees apart). The MLP's first layer is a sum of a frame-1 and
+   a frame-2 term, so the 3,600 pairs cost one broadcast add rather than 3,600 products. The
+   score adds the correlation ``<V1[a], V2[b]>`` (features normalised over the anchors and
+   channels) divided by a learned temperature, so that an untrained head already peaks at
+   the true anchor motion.
+3. **Readout.** The pairs with ``R_b R_a^T = R_g`` (one per anchor a) form candidate g;
+   ``rot_logits[g]`` is the mean of their scores (with the correlation alone it peaks at the
+   true g by Cauchy-Schwarz). Candidate g's rotation is the score-weighted mean of its pairs'
+   motions, projected onto SO(3); the head returns the candidate with the best logit. All of
+   it follows rotations of either input exactly for the group's rotations:
+   R(H x1, x2) = R(x1, x2) H^T and R(x1, H x2) = H R(x1, x2).
 
-read from the paper's correlation C = V1 V2^T (A x A) along the Cayley table; by
-Cauchy-Schwarz it peaks at the true g. Rotating frame 1 by H maps score(g) to the candidate
-R_g H^T, rotating frame 2 by H to H R_g, so argmax and softmax follow the input rotations
-exactly. ``rot_logits = score / T`` (T learned). The rotation (``readout``): ``mean``
-(default) averages all 60 candidates by their softmax weights; ``local`` takes the best
-candidate g* and the softmax-weighted mean of the 13 candidates around it (g* R_n for n the
-identity and the 12 rotations by 72 degrees, the group's nearest shell); either is projected
-onto SO(3) (SVD, det +1). The 72-degree rotations are a conjugacy class of the group, so the
-shell around g* moves with g* under both input rotations and the local readout stays exactly
-equivariant; unlike the global mean it never blends rotations 120-180 degrees apart. Measured
-with GT masks (scripts/probe_motion_head.py, docs/findings.md) its mean error was nevertheless
-higher: while the top candidate is wrong for about half the parts, it commits to it. The
-group correlation replaces the authors' 60 x 60 pairwise MLP (1.2 GMAC per frame pair), which
-the compute budget cannot afford.
-
-With a single anchor (non-equivariant backbone), a small MLP regresses a quaternion from the
-pooled features of both frames instead, and ``rot_logits`` is zero.
+The head pools frame 2's masks in frame 1's slot order: pass ``slots2`` (the frame-2 slot of
+each frame-1 slot, :func:`multibody.motion.matching.match_slots`) when the two frames'
+slots may differ.
 
 Translation, the "probability-based part-level distance": with mask-probability-weighted
-centroids c1 = sum_i m1_i x1_i / sum_i m1_i of frame 1 and c2 of frame 2 (slot s in both
-frames is the same part), t = c2 - R c1 minimises sum_s |R c1 + t - c2|^2, i.e. it aligns the
-soft part centres.
+centroids c1 of frame 1 and c2 of frame 2, ``t = c2 - R c1`` aligns the soft part centres.
+
+With a single anchor (non-equivariant backbone) there is one pair, and Q is the rotation.
 """
 
 from __future__ import annotations
@@ -39,30 +43,9 @@ import math
 import torch
 from torch import nn
 
-from multibody.geometry.rotations import geodesic_angle, project_to_so3, quaternion_to_matrix
-from multibody.geometry.so3 import IDENTITY_INDEX, cayley_table
+from multibody.geometry.rotations import project_to_so3, quaternion_to_matrix
+from multibody.geometry.so3 import cayley_table
 from multibody.models.common import anchors_for
-
-_POOL = ("max", "mean")
-_READOUT = ("local", "mean")
-#: rotations closer to the identity than this form the candidate shell of the local readout:
-#: the identity and the 12 rotations by 72 degrees (the next ones are at 120 degrees)
-_SHELL_ANGLE = math.radians(90.0)
-
-
-def masked_pool(feats: torch.Tensor, masks: torch.Tensor, mode: str, eps: float) -> torch.Tensor:
-    """Per-slot pooling of mask-weighted point features.
-
-    feats: (B, N, A, D), masks: (B, N, S) -> (B, S, A, D). ``max``: max_i m_i f_i (the paper's
-    choice; a loop over slots keeps memory at one (B, N, A, D) product); ``mean``:
-    sum_i m_i f_i / sum_i m_i, one matmul.
-    """
-    if mode == "mean":
-        pooled = torch.einsum("bns,bnad->bsad", masks, feats)
-        return pooled / (masks.sum(dim=1)[..., None, None] + eps)
-    return torch.stack(
-        [(masks[:, :, s, None, None] * feats).amax(dim=1) for s in range(masks.shape[-1])], dim=1
-    )
 
 
 def soft_centroids(points: torch.Tensor, masks: torch.Tensor, eps: float) -> torch.Tensor:
@@ -70,81 +53,88 @@ def soft_centroids(points: torch.Tensor, masks: torch.Tensor, eps: float) -> tor
     return (masks.transpose(1, 2) @ points) / (masks.sum(dim=1)[..., None] + eps)
 
 
+def relative_max_pool(
+    point_term: torch.Tensor,
+    coord_weight: torch.Tensor,
+    centroids: torch.Tensor,
+    anchors: torch.Tensor,
+    masks: torch.Tensor,
+) -> torch.Tensor:
+    """``V[s, a] = max_{i in s} m_is relu(P[i, a] - W R_a^T c_s)``: the masked max pool of a
+    linear layer over (feature, ``R_a^T (x_i - c_s)``), where ``point_term`` P already holds
+    the feature term, the bias and ``W R_a^T x_i``, so that only the centre term depends on
+    the slot. Each point enters the pool of its own (argmax) slot only: one (B, N, A, D) term
+    instead of one per slot, which made the head cost three times the backbone.
+
+    point_term (B, N, A, D); coord_weight W (D, 3); centroids (B, S, 3); anchors (A, 3, 3);
+    masks (B, N, S) -> (B, S, A, D), zero for a slot that holds no point.
+    """
+    b, n, a, d = point_term.shape
+    centre = torch.einsum("aji,bsj,di->bsad", anchors, centroids, coord_weight)
+    weight, slot = masks.max(dim=-1)  # (B, N)
+    own = centre.gather(1, slot[..., None, None].expand(-1, -1, a, d))  # (B, N, A, D)
+    values = weight[..., None, None] * (point_term - own).relu()
+    pooled = values.new_zeros(b, masks.shape[-1], a, d)
+    return pooled.scatter_reduce(1, slot[..., None, None].expand(-1, -1, a, d), values,
+                                 reduce="amax", include_self=True)
+
+
 class EquivariantMotionHead(nn.Module):
     """Per-slot rigid motion frame 1 -> frame 2 from equivariant features (module docstring).
 
     Args:
         feat_dim: D of the backbone's per-point features.
-        num_anchors: 60, or 1 for a non-equivariant backbone (quaternion regression).
-        proj_dim: D' of the anchor-wise projection before the correlation.
-        pool: ``max`` or ``mean`` (see :func:`masked_pool`).
-        readout: ``local`` or ``mean``, how the rotation is read from the scores (above).
-        init_temperature: initial softmax temperature of the scores (learned, in log space).
-        hidden_dim: hidden width of the quaternion MLP (A = 1 only).
+        num_anchors: 60, or 1 for a non-equivariant backbone.
+        proj_dim: D' of the part features V.
+        hidden_dim: width of the pair MLP (two hidden layers).
+        init_temperature: initial temperature of the correlation term (learned, in log space).
         eps: guards mask sums and norms.
-    Forward: pc1, pc2 (B, N, 3), feats1, feats2 (B, N, A, D), masks1, masks2 (B, N, S) ->
-    dict(rot (B, S, 3, 3), trans (B, S, 3), rot_logits (B, S, A)).
+    Forward: pc1, pc2 (B, N, 3), feats1, feats2 (B, N, A, D), masks1, masks2 (B, N, S),
+    optional slots2 (B, S) long -> dict(rot (B, S, 3, 3), trans (B, S, 3),
+    rot_logits (B, S, A), rot_candidates (B, S, A, 3, 3): candidate g's rotation).
     """
 
     def __init__(
         self,
         feat_dim: int,
         num_anchors: int = 60,
-        proj_dim: int = 32,
-        pool: str = "max",
-        readout: str = "mean",
+        proj_dim: int = 16,
+        hidden_dim: int = 32,
         init_temperature: float = 0.1,
-        hidden_dim: int = 64,
         eps: float = 1e-6,
     ) -> None:
         super().__init__()
-        if pool not in _POOL:
-            raise ValueError(f"motion_head: pool must be one of {_POOL}, got {pool!r}")
-        if readout not in _READOUT:
-            raise ValueError(f"motion_head: readout must be one of {_READOUT}, got {readout!r}")
         if init_temperature <= 0:
             raise ValueError(f"motion_head: init_temperature must be > 0, got {init_temperature}")
-        self.feat_dim, self.num_anchors, self.pool, self.eps = feat_dim, num_anchors, pool, eps
-        self.readout = readout
+        self.feat_dim, self.num_anchors, self.eps = feat_dim, num_anchors, eps
         self.register_buffer("anchors", anchors_for(num_anchors), persistent=False)
-        self.proj = nn.Linear(feat_dim, proj_dim, bias=False)
-        if num_anchors > 1:
-            self.log_temperature = nn.Parameter(torch.tensor(math.log(init_temperature)))
-            # flat index b * A + idx(R_g R_b) into C (A x A), for each (g, b)
-            table = cayley_table()
-            flat = torch.arange(num_anchors)[None, :] * num_anchors + table
-            self.register_buffer("corr_index", flat, persistent=False)
-            # shell[g] = idx(R_g R_n) for the identity and the 72-degree rotations n
-            group = anchors_for(num_anchors)
-            near = geodesic_angle(group, group[IDENTITY_INDEX].expand_as(group)) < _SHELL_ANGLE
-            self.register_buffer("shell", table[:, near], persistent=False)
-            self.quat = None
-        else:
-            self.quat = nn.Sequential(
-                nn.Linear(2 * proj_dim, hidden_dim), nn.ReLU(), nn.Linear(hidden_dim, 4)
-            )
-            with torch.no_grad():  # start at the identity rotation
-                self.quat[-1].weight.mul_(0.01)
-                self.quat[-1].bias.copy_(torch.tensor([1.0, 0.0, 0.0, 0.0]))
+        self.point = nn.Linear(feat_dim + 3, proj_dim)
+        self.pair1 = nn.Linear(proj_dim, hidden_dim)
+        self.pair2 = nn.Linear(proj_dim, hidden_dim, bias=False)
+        self.pair_product = nn.Linear(proj_dim, hidden_dim, bias=False)
+        self.pair_mlp = nn.Sequential(
+            nn.ReLU(), nn.Linear(hidden_dim, hidden_dim), nn.ReLU(), nn.Linear(hidden_dim, 5)
+        )
+        with torch.no_grad():  # start with no score offset and the identity residual
+            self.pair_mlp[-1].weight.mul_(0.01)
+            self.pair_mlp[-1].bias.copy_(torch.tensor([0.0, 1.0, 0.0, 0.0, 0.0]))
+        self.log_temperature = nn.Parameter(torch.tensor(math.log(init_temperature)))
+        # candidate g's pairs: (a, idx(R_g R_a)), as flat indices a * A + b into (A, A)
+        table = cayley_table() if num_anchors > 1 else torch.zeros(1, 1, dtype=torch.long)
+        self.register_buffer("pair_index",
+                             torch.arange(num_anchors)[None, :] * num_anchors + table,
+                             persistent=False)  # fmt: skip
 
-    def _part_features(self, feats: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
-        """(B, N, A, D), (B, N, S) -> (B, S, A, D') projected, unit norm over (A, D')."""
-        v = self.proj(masked_pool(feats, masks, self.pool, self.eps))
-        return v / (v.flatten(2).norm(dim=-1)[..., None, None] + self.eps)
-
-    def rotation_scores(self, v1: torch.Tensor, v2: torch.Tensor) -> torch.Tensor:
-        """score(g) = sum_b <V1[b], V2[idx(R_g R_b)]>. v1, v2: (B, S, A, D') -> (B, S, A)."""
-        corr = v1 @ v2.transpose(-1, -2)  # (B, S, A, A): C[b, c] = <V1[b], V2[c]>
-        return corr.flatten(2)[..., self.corr_index].sum(dim=-1)
-
-    def read_rotation(self, logits: torch.Tensor) -> torch.Tensor:
-        """Rotation from candidate logits (``readout``). logits: (B, S, A) -> (B, S, 3, 3)."""
-        anchors = self.anchors.to(logits)
-        if self.readout == "mean":
-            return project_to_so3(torch.einsum("bsa,aij->bsij", logits.softmax(-1), anchors))
-        shell = self.shell[logits.argmax(dim=-1)]  # (B, S, 13) candidates around the best
-        weights = logits.gather(-1, shell).softmax(dim=-1)
-        return project_to_so3(torch.einsum("bsk,bskij->bsij", weights, anchors[shell]))
+    def part_features(
+        self, points: torch.Tensor, feats: torch.Tensor, masks: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(part features V (B, S, A, D'), soft centroids (B, S, 3)) of one frame."""
+        anchors = self.anchors.to(points)
+        centroids = soft_centroids(points, masks, self.eps)
+        w_feat, w_coord = self.point.weight[:, :-3], self.point.weight[:, -3:]
+        local = torch.einsum("aji,bnj->bnai", anchors, points)  # R_a^T x_i
+        point_term = feats @ w_feat.T + local @ w_coord.T + self.point.bias
+        return relative_max_pool(point_term, w_coord, centroids, anchors, masks), centroids
 
     def forward(
         self,
@@ -154,22 +144,39 @@ class EquivariantMotionHead(nn.Module):
         feats2: torch.Tensor,
         masks1: torch.Tensor,
         masks2: torch.Tensor,
+        slots2: torch.Tensor | None = None,
     ) -> dict[str, torch.Tensor]:
         if feats1.shape[-2:] != (self.num_anchors, self.feat_dim):
             raise ValueError(
                 f"motion_head: expected features (B, N, {self.num_anchors}, {self.feat_dim}), "
                 f"got {tuple(feats1.shape)}"
             )
-        v1, v2 = self._part_features(feats1, masks1), self._part_features(feats2, masks2)
-        b, s = v1.shape[:2]
-        if self.quat is None:
-            logits = self.rotation_scores(v1, v2) / self.log_temperature.exp()
-            rot = self.read_rotation(logits)
-        else:
-            q = self.quat(torch.cat([v1.flatten(2), v2.flatten(2)], dim=-1))
-            rot = quaternion_to_matrix(q)
-            logits = v1.new_zeros(b, s, 1)
-        c1 = soft_centroids(pc1, masks1, self.eps)
-        c2 = soft_centroids(pc2, masks2, self.eps)
+        if slots2 is not None:
+            masks2 = masks2.gather(-1, slots2[:, None, :].expand(-1, masks2.shape[1], -1))
+        v1, c1 = self.part_features(pc1, feats1, masks1)
+        v2, c2 = self.part_features(pc2, feats2, masks2)
+        b, s, a = v1.shape[:3]
+        unit1, unit2 = (v / (v.flatten(2).norm(dim=-1)[..., None, None] + self.eps)
+                        for v in (v1, v2))  # fmt: skip
+        corr = unit1 @ unit2.transpose(-1, -2)  # (B, S, A, A)
+        # channel-wise products of the unit features, scaled to entries of order one
+        product = unit1[:, :, :, None] * unit2[:, :, None] * v1[0, 0].numel()
+        pair = self.pair_mlp(self.pair1(v1)[:, :, :, None] + self.pair2(v2)[:, :, None]
+                             + self.pair_product(product))
+        scores = corr / self.log_temperature.exp() + pair[..., 0]  # (B, S, A, A)
+        residual = quaternion_to_matrix(pair[..., 1:])  # (B, S, A, A, 3, 3)
+        index = self.pair_index.flatten()
+        by_candidate = scores.flatten(2)[..., index].view(b, s, a, a)  # [g, a]
+        rot_logits = by_candidate.sum(-1)
+        weights = by_candidate.softmax(-1)
+        # R_b Q R_a^T = R_g (R_a Q R_a^T) for b = idx(R_g R_a)
+        anchors = self.anchors.to(v1)
+        q = residual.flatten(2, 3)[:, :, index].view(b, s, a, a, 3, 3)
+        conjugated = anchors @ q @ anchors.transpose(-1, -2)
+        mean = project_to_so3(torch.einsum("bsga,bsgaij->bsgij", weights, conjugated))
+        candidates = anchors[None, None] @ mean  # (B, S, G, 3, 3)
+        best = rot_logits.argmax(-1)[..., None, None, None].expand(-1, -1, 1, 3, 3)
+        rot = candidates.gather(2, best).squeeze(2)
         trans = c2 - (rot @ c1[..., None]).squeeze(-1)
-        return {"rot": rot, "trans": trans, "rot_logits": logits}
+        return {"rot": rot, "trans": trans, "rot_logits": rot_logits,
+                "rot_candidates": candidates}

@@ -8,14 +8,22 @@ from torch import nn
 from multibody.models.epn import PointConvStack
 from multibody.models.motion_head import EquivariantMotionHead
 from multibody.models.seg_head import InvariantSegHead
+from multibody.motion.matching import carry_masks, match_slots
 
 
 class MultibodyNet(nn.Module):
     """``forward(pc1, pc2)`` -> dict of ``docs/contracts.md``.
 
     pc1, pc2: (B, N, 3) -> masks1, masks2 (B, N, S); rot (B, S, 3, 3), trans (B, S, 3) part
-    motions frame 1 -> frame 2; rot_logits (B, S, A); feats1, feats2 (B, N, A, D). The
-    backbone runs once on both frames stacked along the batch axis.
+    motions frame 1 -> frame 2 of frame 1's slots; rot_logits (B, S, A), rot_candidates
+    (B, S, A, 3, 3); slots2 (B, S) the frame-2 slot whose part the head moved slot s onto;
+    feats1, feats2 (B, N, A, D). The backbone runs once on both frames stacked along the
+    batch axis.
+
+    ``flow`` (B, N, 3), optional, a scene flow of pc1: the two frames' slots are then matched
+    through it (frame 1's masks carried along it, Hungarian on IoU:
+    :mod:`multibody.motion.matching`) before the motion head pools them; without it slot s
+    is the same part in both frames.
 
     ``detach_motion_inputs``: the motion head sees the backbone features and the masks as
     constants, so the motion losses train the motion head alone. Measured on generated
@@ -48,7 +56,9 @@ class MultibodyNet(nn.Module):
             )
         self.backbone, self.seg_head, self.motion_head = backbone, seg_head, motion_head
 
-    def forward(self, pc1: torch.Tensor, pc2: torch.Tensor) -> dict[str, torch.Tensor]:
+    def forward(
+        self, pc1: torch.Tensor, pc2: torch.Tensor, flow: torch.Tensor | None = None
+    ) -> dict[str, torch.Tensor]:
         if pc1.shape != pc2.shape or pc1.ndim != 3 or pc1.shape[-1] != 3:
             raise ValueError(
                 f"MultibodyNet: pc1 and pc2 must both be (B, N, 3), got {tuple(pc1.shape)} "
@@ -58,10 +68,14 @@ class MultibodyNet(nn.Module):
         out = self.backbone(both)
         masks1, masks2 = self.seg_head(both, out.levels).chunk(2, dim=0)
         feats1, feats2 = out.feats.chunk(2, dim=0)
-        if self.detach_motion_inputs:
-            motion = self.motion_head(
-                pc1, pc2, feats1.detach(), feats2.detach(), masks1.detach(), masks2.detach()
-            )
+        if flow is None:
+            slots2 = torch.arange(masks1.shape[-1], device=pc1.device).expand(len(pc1), -1)
         else:
-            motion = self.motion_head(pc1, pc2, feats1, feats2, masks1, masks2)
-        return {"masks1": masks1, "masks2": masks2, **motion, "feats1": feats1, "feats2": feats2}
+            with torch.no_grad():
+                slots2 = match_slots(carry_masks(pc1, pc2, masks1, flow), masks2)
+        inputs = (feats1, feats2, masks1, masks2)
+        if self.detach_motion_inputs:
+            inputs = tuple(x.detach() for x in inputs)
+        motion = self.motion_head(pc1, pc2, *inputs, slots2)
+        return {"masks1": masks1, "masks2": masks2, **motion, "slots2": slots2,
+                "feats1": feats1, "feats2": feats2}

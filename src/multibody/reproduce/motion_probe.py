@@ -76,8 +76,7 @@ def train_motion_head(net: nn.Module, loader: DataLoader, loss_cfg: DictConfig, 
     for batch in itertools.islice(batches(loader), steps):
         out, masks1, target = motion_outputs(net, batch, num_slots, train_backbone)
         rot_target, _ = weighted_kabsch(batch["pc1"], target, masks1.transpose(1, 2))
-        rot, trans = motion_loss(out["rot"], out["trans"], rot_target, batch["pc1"], target,
-                                 masks1)
+        rot, trans = motion_loss(out, rot_target, batch["pc1"], target, masks1)
         ce = rotation_classification_loss(out["rot_logits"], rot_target, masks1)
         loss = loss_cfg.rot_weight * rot + loss_cfg.trans_weight * trans
         loss = loss + loss_cfg.rot_ce_weight * ce

@@ -124,9 +124,18 @@ def part_mass(masks: torch.Tensor) -> torch.Tensor:
     return masks.mean(dim=1)
 
 
+def target_candidate(candidates: torch.Tensor, rot_target: torch.Tensor) -> torch.Tensor:
+    """The motion head's candidate rotation nearest the target: candidates (B, S, A, 3, 3),
+    rot_target (B, S, 3, 3) -> (B, S, 3, 3), the candidate of the anchor nearest the target
+    (the only one with a single anchor)."""
+    if candidates.shape[2] == 1:
+        return candidates[:, :, 0]
+    index = nearest_anchor(rot_target.detach())[..., None, None, None].expand(-1, -1, 1, 3, 3)
+    return candidates.gather(2, index).squeeze(2)
+
+
 def motion_loss(
-    rot_pred: torch.Tensor,
-    trans_pred: torch.Tensor,
+    out: dict[str, torch.Tensor],
     rot_target: torch.Tensor,
     points: torch.Tensor,
     target: torch.Tensor,
@@ -134,15 +143,18 @@ def motion_loss(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Motion-head loss terms (rotation, translation), weighted by each part's mass.
 
-    Rotation: squared Frobenius distance to the (detached) Kabsch rotation, as the authors.
-    Translation: the mask-weighted mean distance || R p + t - p' || over each part's points
-    (the "part-level distance" of the paper). masks are used as constants.
+    Rotation: squared Frobenius distance of the head's candidate nearest the (detached) target
+    rotation to it (the authors' rotation MSE, applied to the candidate that the anchor
+    classification should pick, so that the residuals learn whether or not it does).
+    Translation: the mask-weighted mean distance || R p + t - p' || of the head's motion over
+    each part's points (the "part-level distance" of the paper). masks are used as constants.
     """
     masks = masks.detach()
     mass = part_mass(masks)
     weight = mass / mass.sum(dim=1, keepdim=True).clamp_min(1e-8)
+    rot_pred = target_candidate(out["rot_candidates"], rot_target)
     rot_term = ((rot_pred - rot_target.detach()) ** 2).sum(dim=(-1, -2))
-    dist = part_residuals(points, target, rot_pred, trans_pred)
+    dist = part_residuals(points, target, out["rot"], out["trans"])
     part_dist = (dist * masks.transpose(1, 2)).sum(-1) / masks.sum(1).clamp_min(1e-8)
     return (weight * rot_term).sum(1).mean(), (weight * part_dist).sum(1).mean()
 
@@ -308,7 +320,7 @@ class UnsupervisedLoss(nn.Module):
             if merging:
                 merge = 0.5 * (merge + rigid_merge_loss(*frame2_inputs, self.merge_scale))
         smooth = 0.5 * (self.smooth(pc1, out["masks1"]) + self.smooth(pc2, out["masks2"]))
-        rot, trans = motion_loss(out["rot"], out["trans"], rot_k, pc1, target, out["masks1"])
+        rot, trans = motion_loss(out, rot_k, pc1, target, out["masks1"])
         ce = rotation_classification_loss(out["rot_logits"], rot_k, out["masks1"])
         smooth_weight = self.smoothness_weight(samples)
         usage = 0.5 * (slot_usage_entropy(out["masks1"]) + slot_usage_entropy(out["masks2"]))
@@ -421,7 +433,7 @@ class SupervisedLoss(nn.Module):
         ce, dice = 0.5 * (ce1 + ce2), 0.5 * (dice1 + dice2)
         gt_slots = F.one_hot(target1, out["masks1"].shape[-1]).to(pc1.dtype)
         rot_k, _ = weighted_kabsch(pc1, target, gt_slots.transpose(1, 2))
-        rot, trans = motion_loss(out["rot"], out["trans"], rot_k, pc1, target, gt_slots)
+        rot, trans = motion_loss(out, rot_k, pc1, target, gt_slots)
         rot_ce = rotation_classification_loss(out["rot_logits"], rot_k, gt_slots)
         total = (
             self.ce_weight * ce

@@ -157,17 +157,18 @@ class MultibodyModule(L.LightningModule):
         return self.net(pc1, pc2)
 
     def training_step(self, batch: dict, batch_idx: int) -> dict[str, Any]:
-        out = self.net(batch["pc1"], batch["pc2"])
         extras: dict[str, Any] = {}
         if self.unsupervised:
             if self.flow_memory is None:
                 raise RuntimeError("unsupervised training needs the flow memory (setup('fit'))")
             flow = self.flow_memory.read(batch["pair_index"], batch["aug_rot"])
+            out = self.net(batch["pc1"], batch["pc2"], flow)
             frame1 = self._frame_signal(batch["pc1"], flow, out["masks1"], out["rot"], out["trans"])
             terms = self.loss(batch, out, *frame1, frame2=self._reverse_frame(batch, out),
                               samples=self._samples_seen(batch))  # fmt: skip
             extras = {"flow": flow, "kabsch": frame1[1], "masks1": out["masks1"].detach()}
         else:
+            out = self.net(batch["pc1"], batch["pc2"], batch["flow"])
             terms = self.loss(batch, out)
         batch_size = batch["pc1"].shape[0]
         self.log_dict(
@@ -215,14 +216,22 @@ class MultibodyModule(L.LightningModule):
             return None
         pc2 = batch["pc2"][rows]
         flow = self.flow_memory.read(reverse[rows], batch["aug_rot"][rows])
+        # the head moves frame 1's slot s onto frame 2's slot slots2[s]: frame 2's slot k moves
+        # back with the inverse motion of the frame-1 slot matched to it
+        frame1_slot = out["slots2"][rows].argsort(dim=-1)
         rot, trans = invert_rigid(out["rot"][rows], out["trans"][rows])
+        rot = rot.gather(1, frame1_slot[..., None, None].expand(-1, -1, 3, 3))
+        trans = trans.gather(1, frame1_slot[..., None].expand(-1, -1, 3))
         flow, kabsch, beta = self._frame_signal(pc2, flow, out["masks2"][rows], rot, trans)
         return {"rows": rows, "flow": flow, "kabsch": kabsch, "beta": beta}
 
     def _evaluate(self, batch: dict, split: str, seg: bool = True, motion: bool = True,
                   dataset: str | None = None) -> None:
         """Update ``split``'s metrics on a batch of ``dataset`` (default: ``split``)."""
-        out = self.net(batch["pc1"], batch["pc2"])
+        cold = None
+        if motion and f"{split}_flow" in self.metrics and self.cold_flow is not None:
+            cold = self.cold_flow(batch, self.trainer.datamodule.dataset(dataset or split))
+        out = self.net(batch["pc1"], batch["pc2"], cold)
         if seg:
             masks = out["masks1"]
             if len(self.rotation_ensemble):
@@ -239,8 +248,7 @@ class MultibodyModule(L.LightningModule):
         motions = {"head_": head}
         if f"{split}_flow" in self.metrics:
             motions[""] = head
-            if self.cold_flow is not None:
-                cold = self.cold_flow(batch, self.trainer.datamodule.dataset(dataset or split))
+            if cold is not None:
                 self.metrics[f"{split}_cold_flow"].update(cold, gt_flow)
                 if self.motion_estimator is not None:
                     motions[""] = self.motion_estimator(pc1, batch["pc2"], cold, masks1,
