@@ -4,7 +4,7 @@
 # a 13-point kernel closed under the group (origin + icosahedron vertices: one aggregation
 # matmul for all anchors), 24 neighbours and three strided levels (256/128/64 points).
 _target_: multibody.models.MultibodyNet
-# the motion losses train the motion head only (see MultibodyNet)
+# the motion losses reach the backbone too (see MultibodyNet)
 detach_motion_inputs: true
 backbone:
   _target_: multibody.models.EPNBackbone

@@ -1,6 +1,7 @@
 # Ablation (Table 1 row 1, "no SE(3) features"): KPConv-style backbone without anchors
 # (A = 1, kernel not rotated, centred coordinates as input features) and the same heads; the
-# motion head regresses a quaternion. Wider than the EPN, which pays for 60 anchors.
+# motion head has one anchor pair, whose residual is the rotation. Wider than the EPN, which
+# pays for 60 anchors.
 _target_: multibody.models.MultibodyNet
 # the motion losses train the motion head only (see MultibodyNet)
 detach_motion_inputs: true

@@ -6,8 +6,9 @@ Built as the authors built it, at a cost a CPU affords:
    with its position relative to the part's soft centre in the anchor's frame,
    ``R_a^T (x_i - c_s)``, goes through a shared linear layer and a ReLU; the mask-weighted
    maximum over the part's points (those whose most likely slot is s),
-   ``V_s[a] = max_i m_is h_is[a]``, is the part's feature at anchor a. If the input is rotated by a group element H, F[i, a] becomes F[i, idx(H^T R_a)] and so
-   does the relative position, so V[a] becomes V[idx(H^T R_a)]: the features stay
+   ``V_s[a] = max_i m_is h_is[a]``, is the part's feature at anchor a. If the input is
+   rotated by a group element H, F[i, a] becomes F[i, idx(H^T R_a)] and so does the
+   relative position, so V[a] becomes V[idx(H^T R_a)]: the features stay
    equivariant, and they see the part's shape, which the backbone's local features alone do
    not.
 2. **Anchor pairs.** For every pair (a of frame 1, b of frame 2) an MLP of ``(V1[a], V2[b])``

@@ -26,10 +26,14 @@ class MultibodyNet(nn.Module):
     is the same part in both frames.
 
     ``detach_motion_inputs``: the motion head sees the backbone features and the masks as
-    constants, so the motion losses train the motion head alone. Measured on generated
-    articulated data (supervised, 100 steps): with gradients from the motion losses flowing
-    into the shared backbone, train AP reached 0.10; without, 0.71 — the rotation regression
-    dominated the backbone's updates.
+    constants, so the motion losses train the motion head alone. On by default, because the
+    head's gradient hurt the segmentation where it was measured: on the tiny unsupervised
+    run of ``tests/test_pipeline.py`` (24 scenes, 8 epochs) with it off, test AP rose from 0
+    to 0.13 only and the Rand index by 0.04, short of the test's thresholds that it passes
+    on; with the earlier motion head (a softmax mean of the anchors) the rotation regression
+    dominated the backbone's updates (supervised, 100 steps: train AP 0.10 against 0.71). On
+    the README's main job (one seed each) it made no clear difference: test AP 55.3 off,
+    53.6 on (docs/motion.md).
     """
 
     def __init__(
