@@ -174,6 +174,17 @@ def test_matched_slots_give_the_motion_of_the_same_part():
     torch.testing.assert_close(base["rot"], chosen)
 
 
+def test_a_slot_without_points_gets_the_identity(rng):
+    head = EquivariantMotionHead(4, proj_dim=4, hidden_dim=8)
+    points = torch.rand(1, 9, 3, generator=rng)
+    feats = torch.randn(1, 9, 60, 4, generator=rng)
+    masks = torch.rand(1, 9, 3, generator=rng).softmax(-1)
+    masks[..., 2] = 0.0  # slot 2: no point, in either frame
+    out = head(points, points @ torch.linalg.qr(torch.randn(3, 3, generator=rng))[0].T,
+               feats, feats, masks, masks)
+    torch.testing.assert_close(out["rot"][0, 2], torch.eye(3))
+
+
 def test_single_anchor_motion_head_starts_at_the_identity(rng):
     head = EquivariantMotionHead(5, num_anchors=1, proj_dim=4, hidden_dim=8)
     feats = torch.randn(2, 9, 1, 5, generator=rng)

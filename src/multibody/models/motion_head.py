@@ -54,6 +54,13 @@ def soft_centroids(points: torch.Tensor, masks: torch.Tensor, eps: float) -> tor
     return (masks.transpose(1, 2) @ points) / (masks.sum(dim=1)[..., None] + eps)
 
 
+def holds_points(masks: torch.Tensor) -> torch.Tensor:
+    """Whether each slot is the most likely slot of some point: masks (B, N, S) -> (B, S)."""
+    counts = torch.zeros(masks.shape[0], masks.shape[-1], device=masks.device)
+    return counts.scatter_add_(1, masks.argmax(-1), torch.ones(masks.shape[:2],
+                                                                device=masks.device)) > 0
+
+
 def relative_max_pool(
     point_term: torch.Tensor,
     coord_weight: torch.Tensor,
@@ -92,7 +99,8 @@ class EquivariantMotionHead(nn.Module):
         eps: guards mask sums and norms.
     Forward: pc1, pc2 (B, N, 3), feats1, feats2 (B, N, A, D), masks1, masks2 (B, N, S),
     optional slots2 (B, S) long -> dict(rot (B, S, 3, 3), trans (B, S, 3),
-    rot_logits (B, S, A), rot_candidates (B, S, A, 3, 3): candidate g's rotation).
+    rot_logits (B, S, A), rot_candidates (B, S, A, 3, 3): candidate g's rotation); the
+    rotation of a slot that holds no point in a frame is the identity).
     """
 
     def __init__(
@@ -178,6 +186,10 @@ class EquivariantMotionHead(nn.Module):
         candidates = anchors[None, None] @ mean  # (B, S, G, 3, 3)
         best = rot_logits.argmax(-1)[..., None, None, None].expand(-1, -1, 1, 3, 3)
         rot = candidates.gather(2, best).squeeze(2)
+        # a slot that holds no point in a frame has constant features, so its candidates tie
+        # and the best one is arbitrary: the identity instead
+        occupied = (holds_points(masks1) & holds_points(masks2))[..., None, None]
+        rot = torch.where(occupied, rot, torch.eye(3, dtype=rot.dtype, device=rot.device))
         trans = c2 - (rot @ c1[..., None]).squeeze(-1)
         return {"rot": rot, "trans": trans, "rot_logits": rot_logits,
                 "rot_candidates": candidates}
