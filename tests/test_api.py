@@ -101,6 +101,21 @@ def test_checkpoint_and_export_give_the_same_segmentation(segmenter, tiny_run): 
         np.testing.assert_array_equal(mine[key], from_best[key])
 
 
+def test_a_flow_matches_the_head_slots_without_an_estimator(segmenter):
+    """Without a motion estimator the motions are the head's, over slots matched through the
+    flow the user passes, exactly as the network computes them."""
+    plain = Segmenter(segmenter.net, segmenter.scale)
+    pc1, pc2 = clouds()
+    flow = (pc2 - pc1).astype(np.float32)
+    out = plain.segment(pc1, pc2, flow=flow)
+    with torch.no_grad():
+        net = segmenter.net(*(torch.from_numpy(x[None]).float() for x in (pc1, pc2, flow)))
+    np.testing.assert_allclose(out["rot"], net["rot"][0].numpy(), atol=1e-6)
+    np.testing.assert_array_equal(out["rot"], out["head_rot"])
+    np.testing.assert_array_equal(out["cold_flow"], flow)
+    assert "cold_flow" not in plain.segment(pc1, pc2)
+
+
 @pytest.mark.parametrize(
     ("pc1", "pc2", "message"),
     [

@@ -147,7 +147,9 @@ class Segmenter:
         the ``motion`` estimator over the masks and the cold-start flow); ``flow`` (B, N, 3)
         the refined scene flow of pc1 they imply; ``cold_flow`` the flow they started from;
         ``head_rot``, ``head_trans``, ``head_flow`` the motion head's own. Without a
-        ``motion`` estimator the motions are the head's and no cold-start flow is used.
+        ``motion`` estimator the motions are the head's, and only a flow you pass is used
+        (to match the two frames' slots for the head). The cold-start flow also matches them
+        with an estimator, as at test time.
 
         With a ``postprocess``, also ``part_masks1, part_masks2`` (B, N, S') the masks after
         it (S' >= S: the slots, then appended pieces, zero where a cloud has fewer),
@@ -160,7 +162,13 @@ class Segmenter:
         a, b, unbatched = check_cloud_pair(pc1, pc2)
         p1 = torch.from_numpy(a).to(self.device)
         p2 = torch.from_numpy(b).to(self.device)
-        out = self.net(p1, p2)
+        cold = None
+        if flow is not None:
+            cold = torch.from_numpy(check_flow(flow, a)).to(self.device)
+        elif self.motion is not None:
+            cold = self.cold_start_flow(p1, p2)
+        # the cold-start flow matches the two frames' slots for the motion head, as at test time
+        out = self.net(p1, p2, cold)
         masks1, masks2 = out["masks1"], out["masks2"]
         if len(self.rotations):
             masks1, masks2 = rotation_ensemble_masks(self.net, p1, p2, masks1, masks2,
@@ -176,12 +184,11 @@ class Segmenter:
             "head_flow": head_flow,
         }
         rot, trans, refined = out["rot"], out["trans"], head_flow
+        if cold is not None:
+            result["cold_flow"] = cold
         if self.motion is not None:
-            cold = (self.cold_start_flow(p1, p2) if flow is None
-                    else torch.from_numpy(check_flow(flow, a)).to(self.device))
             estimate = self.motion(p1, p2, cold, masks1, masks2)
             rot, trans, refined = estimate["rot"], estimate["trans"], estimate["flow"]
-            result["cold_flow"] = cold
         result.update(rot=rot, trans=trans, flow=refined)
         if self.postprocess is not None:
             for frame, points, masks in (("1", p1, masks1), ("2", p2, masks2)):
