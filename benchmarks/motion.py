@@ -37,6 +37,7 @@ from multibody.export import load_inference
 from multibody.geometry.rotations import axis_angle_to_matrix, rigid_flow
 from multibody.metrics import MotionMetrics, SceneFlowMetrics
 from multibody.motion import PartMotionEstimator
+from multibody.reproduce.motion_probe import gt_masks
 
 ROOT = Path(__file__).resolve().parents[1]
 #: the estimators compared: conf/motion's default first, then its variants
@@ -74,10 +75,6 @@ def batches(dataset: SapienDataset):
         batch["cold"] = torch.stack([torch.as_tensor(dataset.load_precomputed_flow(start + i))
                                      for i in range(len(items))])
         yield batch
-
-
-def gt_masks(labels: torch.Tensor, slots: int) -> torch.Tensor:
-    return torch.nn.functional.one_hot(labels - 1, slots).float()
 
 
 def score(dataset: SapienDataset, masks_of, slots: int, with_head: bool) -> dict:

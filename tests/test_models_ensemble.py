@@ -4,12 +4,8 @@ import pytest
 import torch
 from torch import nn
 
-from multibody.models.ensemble import (
-    ensemble_rotations,
-    reorder_slots,
-    rotation_ensemble_masks,
-    slot_order,
-)
+from multibody.models.ensemble import ensemble_rotations, rotation_ensemble_masks, slot_order
+from multibody.motion.matching import permute_slots
 from tests.helpers import compose_config
 from tests.test_models_heads import _clouds, _net, _random_rotation
 
@@ -24,7 +20,7 @@ def test_slot_order_undoes_a_slot_permutation_per_cloud():
     perms = [torch.tensor(p) for p in ([4, 2, 0, 1, 3], [0, 1, 2, 3, 4], [1, 0, 3, 4, 2])]
     shuffled = torch.stack([m[:, p] for m, p in zip(reference, perms, strict=True)])
     assert not torch.equal(shuffled, reference)
-    assert torch.equal(reorder_slots(shuffled, slot_order(reference, shuffled)), reference)
+    assert torch.equal(permute_slots(shuffled, slot_order(reference, shuffled)), reference)
 
 
 def test_slot_order_refuses_mismatched_shapes():

@@ -165,7 +165,8 @@ DEFAULT_MOTION = {"_target_": "multibody.motion.PartMotionEstimator"}
 
 
 def run_motion_config(config: dict[str, Any]) -> dict[str, Any] | None:
-    """A run config's ``motion`` node; the default estimator where the run predates it."""
+    """The ``motion`` node of a run config or an export payload; the default estimator where
+    the run predates it."""
     return config["motion"] if "motion" in config else dict(DEFAULT_MOTION)
 
 
@@ -191,7 +192,7 @@ def load_inference(path: str | Path, which: str = "best") -> Inference:
         payload = read_export(path)
         net_config, weights = payload["net_config"], payload["state_dict"]
         scale, postprocess = payload["scale"], payload.get("postprocess")
-        motion = payload["motion"] if "motion" in payload else dict(DEFAULT_MOTION)
+        motion = run_motion_config(payload)
     else:
         ckpt = read_checkpoint(resolve_checkpoint(path, which))
         config = ckpt[CONFIG_KEY]

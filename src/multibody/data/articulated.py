@@ -3,7 +3,8 @@
 ``generate(out, scenes, seed)`` writes ``<out>/mbs-sapien/`` exactly as
 :mod:`multibody.data.sapien` reads it (``meta.json``, ``data/%06d.npz``) plus a simulated
 imperfect unsupervised flow estimate in OGC's ``flow_preds`` layout (all 12 ordered frame
-pairs, OGC's six ``view_sel`` pairs first) and ``categories.json`` (scene id -> category, not part of the published layout).
+pairs, OGC's six ``view_sel`` pairs first) and ``categories.json`` (scene id -> category,
+not part of the published layout).
 
 Each scene is one object of 2 to 6 rigid parts joined by revolute and prismatic joints, built
 from trimesh primitives with randomised proportions, normalised to a bounding-box diagonal of

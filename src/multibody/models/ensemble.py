@@ -16,6 +16,7 @@ from scipy.optimize import linear_sum_assignment
 from torch import nn
 
 from multibody.geometry.rotations import random_rotation
+from multibody.motion.matching import permute_slots
 
 
 def ensemble_rotations(count: int, seed: int = 0) -> torch.Tensor:
@@ -38,11 +39,6 @@ def slot_order(reference: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
     return torch.stack(
         [torch.as_tensor(linear_sum_assignment(-o)[1]) for o in overlap]
     ).to(masks.device)
-
-
-def reorder_slots(masks: torch.Tensor, order: torch.Tensor) -> torch.Tensor:
-    """``masks`` (B, N, S) with slot s of cloud b taken from slot ``order[b, s]`` (B, S)."""
-    return masks.gather(2, order[:, None, :].expand_as(masks))
 
 
 @torch.no_grad()
@@ -68,7 +64,7 @@ def rotation_ensemble_masks(
             turned1, turned2 = pc1 @ rot.T, pc2 @ rot.T
         rotated = net(turned1, turned2)
         order = slot_order(masks1, rotated["masks1"])
-        total1 += reorder_slots(rotated["masks1"], order).to(total1.dtype)
-        total2 += reorder_slots(rotated["masks2"], order).to(total2.dtype)
+        total1 += permute_slots(rotated["masks1"], order).to(total1.dtype)
+        total2 += permute_slots(rotated["masks2"], order).to(total2.dtype)
     members = len(rotations) + 1
     return total1 / members, total2 / members

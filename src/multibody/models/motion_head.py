@@ -47,6 +47,7 @@ from torch import nn
 from multibody.geometry.rotations import project_to_so3, quaternion_to_matrix
 from multibody.geometry.so3 import cayley_table
 from multibody.models.common import anchors_for
+from multibody.motion.matching import permute_slots
 
 
 def soft_centroids(points: torch.Tensor, masks: torch.Tensor, eps: float) -> torch.Tensor:
@@ -161,7 +162,7 @@ class EquivariantMotionHead(nn.Module):
                 f"got {tuple(feats1.shape)}"
             )
         if slots2 is not None:
-            masks2 = masks2.gather(-1, slots2[:, None, :].expand(-1, masks2.shape[1], -1))
+            masks2 = permute_slots(masks2, slots2)
         v1, c1 = self.part_features(pc1, feats1, masks1)
         v2, c2 = self.part_features(pc2, feats2, masks2)
         b, s, a = v1.shape[:3]

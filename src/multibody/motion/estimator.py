@@ -103,8 +103,9 @@ class PartMotionEstimator:
             # refitted to the points each motion now moves: the first fit was its slot's
             rot, trans = robust_kabsch(pc1, pc1 + flow, fit_masks, self.robust_iters,
                                        self.robust_scale)
-            start = torch.where(keep[..., None], rigid_flow(pc1, fit_masks, rot, trans), flow)
         refined = rigid_flow(pc1, fit_masks, rot, trans)
+        if self.reassign:
+            start = torch.where(keep[..., None], refined, flow)
         if self.method != "kabsch":
             if self.method == "oa_icp":
                 masks2 = align_slots(pc1, pc2, fit_masks, masks2, start)
