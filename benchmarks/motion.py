@@ -112,9 +112,10 @@ def random_rotations(count: int, degrees: float, seed: int) -> torch.Tensor:
 
 @torch.no_grad()
 def head_on_gt_masks(net: torch.nn.Module, dataset: SapienDataset, slots: int) -> dict:
-    """The motion head's rotation errors on the ground-truth masks of the split's pairs, and
-    on frame 1 rotated by each of SMALL_ANGLES as frame 2 (against the identity's error)."""
-    pairs = MotionMetrics()
+    """The motion head's rotation errors on the ground-truth masks of the split's pairs (beside
+    those of predicting the identity, ``identity_*``), and on frame 1 rotated by each of
+    SMALL_ANGLES as frame 2 (against the identity's error, the angle)."""
+    pairs, identity = MotionMetrics(), MotionMetrics()
     small = {angle: MotionMetrics() for angle in SMALL_ANGLES}
     for index, batch in enumerate(batches(dataset)):
         masks1, masks2 = gt_masks(batch["segm1"], slots), gt_masks(batch["segm2"], slots)
@@ -122,14 +123,18 @@ def head_on_gt_masks(net: torch.nn.Module, dataset: SapienDataset, slots: int) -
         feats1, feats2 = net.backbone(torch.cat([pc1, batch["pc2"]])).feats.chunk(2)
         out = net.motion_head(pc1, batch["pc2"], feats1, feats2, masks1, masks2)
         pairs.update(masks1, out["rot"], out["trans"], pc1, batch["flow"], batch["segm1"])
+        identity.update(masks1, torch.eye(3).expand_as(out["rot"]), out["trans"], pc1,
+                        batch["flow"], batch["segm1"])
         for angle, metric in small.items():
             rot = random_rotations(len(pc1), angle, seed=index)
             pc2 = pc1 @ rot.transpose(1, 2)
             feats2 = net.backbone(pc2).feats
             out = net.motion_head(pc1, pc2, feats1, feats2, masks1, masks1)
             metric.update(masks1, out["rot"], out["trans"], pc1, pc2 - pc1, batch["segm1"])
+    rotation_keys = ("RotErr", "RotErrMedian")
     return (
-        {k: round(v, 2) for k, v in pairs.compute().items() if k != "TransErr"},
+        {**{k: round(pairs.compute()[k], 2) for k in rotation_keys},
+         **{f"identity_{k}": round(identity.compute()[k], 2) for k in rotation_keys}},
         {f"{angle:g}": {"head_RotErr": round(m.compute()["RotErr"], 2), "identity_RotErr": angle}
          for angle, m in small.items()},
     )
