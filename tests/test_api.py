@@ -6,6 +6,7 @@ import sys
 import numpy as np
 import pytest
 import torch
+from hydra.utils import instantiate
 
 import multibody
 from multibody.api import Segmenter, check_cloud_pair
@@ -121,7 +122,8 @@ def test_a_flow_matches_the_head_slots_without_an_estimator(segmenter):
     [
         (np.zeros((N, 2)), np.zeros((N, 2)), r"pc1 must have shape \(N, 3\)"),
         (np.zeros((N, 3)), np.zeros((1, 2, N, 3)), r"pc2 must have shape"),
-        (np.zeros((N, 3)), np.zeros((N + 1, 3)), "same shape"),
+        (np.zeros((N, 3)), np.zeros((2, N, 3)), "both be unbatched"),
+        (np.zeros((2, N, 3)), np.zeros((3, N, 3)), "of one size B"),
         (np.zeros((0, 3)), np.zeros((0, 3)), "pc1 must have shape"),
         (np.array([["a", "b", "c"]]), np.zeros((1, 3)), "pc1 must be a numeric array"),
     ],
@@ -248,3 +250,53 @@ def test_batched_parts_pad_clouds_with_fewer_pieces(split_checkpoint):
     np.testing.assert_array_equal(batched["part_rot1"][1, k:],
                                   np.broadcast_to(np.eye(3), (width - k, 3, 3)))
     assert (batched["part_trans1"][1, k:] == 0).all()
+
+
+def test_large_clouds_are_sampled_and_carried_back(segmenter):
+    """A pair larger than ``num_points`` runs on farthest point samples; every input point
+    gets the outputs of its nearest sampled point, and the sampled points get exactly those
+    of a call on the samples alone."""
+    sampled = Segmenter(segmenter.net, segmenter.scale, motion=segmenter.motion,
+                        postprocess=instantiate(SPLIT), num_points=32)
+    pc1, _ = clouds(n=60)
+    _, pc2 = clouds(n=70)
+    out = sampled.segment(pc1, pc2)
+    assert out["masks1"].shape[0] == 60 and out["labels2"].shape == (70,)
+    assert out["flow"].shape == out["cold_flow"].shape == (60, 3)
+    assert out["part_labels2"].shape == (70,)
+    idx1, idx2 = out["sample1"], out["sample2"]
+    assert idx1.shape == idx2.shape == (32,) and np.all(np.diff(idx1) > 0)
+    direct = sampled.segment(pc1[idx1], pc2[idx2])
+    np.testing.assert_array_equal(direct["sample1"], np.arange(32))
+    for key in ("masks1", "labels1", "flow", "head_flow", "cold_flow", "part_labels1"):
+        np.testing.assert_allclose(out[key][idx1], direct[key], atol=1e-6, err_msg=key)
+    for key in ("masks2", "labels2", "part_labels2"):
+        np.testing.assert_allclose(out[key][idx2], direct[key], atol=1e-6, err_msg=key)
+    for key in ("rot", "trans", "head_rot", "part_rot1"):
+        np.testing.assert_allclose(out[key], direct[key], atol=1e-6, err_msg=key)
+    nearest = np.linalg.norm(pc1[:, None] - pc1[idx1][None], axis=-1).argmin(1)
+    np.testing.assert_array_equal(out["labels1"], direct["labels1"][nearest])
+    assert_moved_rigidly_or_kept(pc1, out)
+
+
+def test_the_users_scale_is_normalised_and_undone(segmenter):
+    """With ``normalise``, a pair in other units and at another place gives the same parts,
+    and motions and flows in its own units."""
+    scale = {**segmenter.scale, "rms_radius": 0.3}
+    normalised = Segmenter(segmenter.net, scale, motion=segmenter.motion)
+    assert normalised.normalise
+    pc1, pc2 = clouds()
+    flow = (pc2 - pc1).astype(np.float32)
+    base = normalised.segment(pc1, pc2, flow=flow)
+    k, shift = 250.0, np.array([40.0, -3.0, 7.0])
+    big = normalised.segment(k * pc1 + shift, k * pc2 + shift, flow=k * flow)
+    np.testing.assert_allclose(big["scale_factor"], k * base["scale_factor"], rtol=1e-5)
+    np.testing.assert_allclose(big["masks1"], base["masks1"], atol=1e-4)
+    np.testing.assert_allclose(big["rot"], base["rot"], atol=1e-4)
+    # the same motion of the moved points: R (k p + c) + t' = k (R p + t) + c
+    moved = np.einsum("sij,j->si", base["rot"], shift)
+    np.testing.assert_allclose(big["trans"], k * base["trans"] + shift - moved,
+                               atol=1e-3 * k)
+    np.testing.assert_allclose(big["flow"], k * base["flow"], atol=1e-3 * k)
+    with pytest.raises(ValueError, match="rms_radius"):
+        Segmenter(segmenter.net, segmenter.scale, normalise=True)

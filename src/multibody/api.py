@@ -23,21 +23,21 @@ from torch import nn
 from multibody.export import load_inference
 from multibody.flow import NeuralPriorFlow
 from multibody.geometry.rotations import rigid_flow
+from multibody.geometry.sampling import gather_points
 from multibody.models.ensemble import ensemble_rotations, rotation_ensemble_masks
 from multibody.models.postprocess import source_slots
 from multibody.motion import PartMotionEstimator
+from multibody.resampling import Normalisation, carry_back, nearest_sample, sample_indices
 
 #: the network normalises features over each cloud, which needs two points at least
 MIN_POINTS = 2
 
 
 def check_cloud_pair(pc1: Any, pc2: Any) -> tuple[np.ndarray, np.ndarray, bool]:
-    """Validate two point clouds (N, 3) or (B, N, 3) of the same shape, N >= ``MIN_POINTS``.
+    """Validate two point clouds (N, 3) and (M, 3), or (B, N, 3) and (B, M, 3), with at least
+    ``MIN_POINTS`` points each; the frames may hold different numbers of points (scans do).
 
-    Any N is accepted beyond that: the network does not fix a point count (results are best
-    near the ``num_points`` it was trained with, see :class:`Segmenter`).
-
-    Returns them as float32 (B, N, 3) arrays and whether a batch axis was added.
+    Returns them as float32 (B, N, 3), (B, M, 3) arrays and whether a batch axis was added.
     """
     arrays = []
     for name, value in (("pc1", pc1), ("pc2", pc2)):
@@ -57,10 +57,10 @@ def check_cloud_pair(pc1: Any, pc2: Any) -> tuple[np.ndarray, np.ndarray, bool]:
                 f"(first at index {first})"
             )
         arrays.append(array.astype(np.float32, copy=False))
-    if arrays[0].shape != arrays[1].shape:
+    if arrays[0].ndim != arrays[1].ndim or arrays[0].shape[:-2] != arrays[1].shape[:-2]:
         raise ValueError(
-            f"pc1 and pc2 must have the same shape (resample to a common N), got "
-            f"{arrays[0].shape} and {arrays[1].shape}"
+            f"pc1 and pc2 must both be unbatched (N, 3) or batches (B, N, 3) of one size B, "
+            f"got {arrays[0].shape} and {arrays[1].shape}"
         )
     unbatched = arrays[0].ndim == 2
     if unbatched:
@@ -102,8 +102,14 @@ def check_flow(flow: Any, pc1: np.ndarray) -> np.ndarray:
 class Segmenter:
     """A trained network wrapped for numpy inference (eval mode, no gradients).
 
-    ``scale`` is the ``dataset.scale`` of the training run: inputs should be normalised like
-    that data (and ideally hold ``scale["num_points"]`` points). ``rotations`` > 1 averages the
+    ``scale`` is the ``dataset.scale`` of the training run. The network sees at most
+    ``num_points`` points per frame (default ``scale["num_points"]``, the count it was trained
+    with; None: every point): a larger cloud is reduced by farthest point sampling and every
+    per-point output goes back to all input points by nearest neighbour
+    (:mod:`multibody.resampling`), so the cost of a large pair is that of the sample plus
+    linear terms. ``normalise`` scales each pair so that frame 1's RMS radius is the training
+    data's ``scale["rms_radius"]`` (default: on when the scale records one) and maps the
+    motions back to the input's units. ``rotations`` > 1 averages the
     masks over the unrotated pass and ``rotations - 1`` rotated copies of each pair (drawn once
     with ``rotation_seed``), as ``model.module.eval_rotations`` does in validation and test
     (``multibody.models.ensemble``); the part motions stay those of the unrotated pass.
@@ -125,12 +131,21 @@ class Segmenter:
         postprocess: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
         motion: PartMotionEstimator | None = None,
         flow_source: Callable[[dict[str, Any], Any], torch.Tensor] | None = None,
+        num_points: int | None | str = "scale",
+        normalise: bool | None = None,
     ) -> None:
         self.device = torch.device(device)
         self.motion = motion
         self.flow_source = flow_source if flow_source is not None else NeuralPriorFlow()
         self.net = net.to(self.device).eval()
         self.scale = dict(scale or {})
+        self.num_points = self.scale.get("num_points") if num_points == "scale" else num_points
+        if self.num_points is not None and self.num_points < MIN_POINTS:
+            raise ValueError(f"num_points must be >= {MIN_POINTS} or None, got {self.num_points}")
+        self.normalise = "rms_radius" in self.scale if normalise is None else normalise
+        if self.normalise and "rms_radius" not in self.scale:
+            raise ValueError("normalise=True needs the training scale's rms_radius, which this "
+                             f"model's scale lacks (it has {sorted(self.scale)})")
         self.rotations = ensemble_rotations(rotations, rotation_seed).to(self.device)
         self.postprocess = postprocess
 
@@ -138,10 +153,11 @@ class Segmenter:
     def segment(self, pc1: Any, pc2: Any, flow: Any = None) -> dict[str, np.ndarray]:
         """Segment both frames and estimate each part's motion from frame 1 to frame 2.
 
-        pc1, pc2: (N, 3) or (B, N, 3) arrays (not in correspondence); ``flow``: an optional
-        cold-start scene flow of pc1 of the same shape (without one, ``flow_source``'s).
-        Returns numpy arrays, without the batch axis for unbatched input:
-        ``masks1, masks2`` (B, N, S) soft masks; ``labels1, labels2`` (B, N) int64 argmax
+        pc1 (N, 3), pc2 (M, 3), or batches (B, N, 3), (B, M, 3) (not in correspondence);
+        ``flow``: an optional cold-start scene flow of pc1 of its shape (without one,
+        ``flow_source``'s). Returns numpy arrays, without the batch axis for unbatched input,
+        in the input's units and for every input point:
+        ``masks1, masks2`` (B, N, S), (B, M, S) soft masks; ``labels1, labels2`` int64 argmax
         parts (the network gives a part the same slot in both frames); ``rot`` (B, S, 3, 3)
         and ``trans`` (B, S, 3), the motion ``p' = R p + t`` of each slot of frame 1 (from
         the ``motion`` estimator over the masks and the cold-start flow); ``flow`` (B, N, 3)
@@ -149,22 +165,37 @@ class Segmenter:
         ``head_rot``, ``head_trans``, ``head_flow`` the motion head's own. Without a
         ``motion`` estimator the motions are the head's, and only a flow you pass is used
         (to match the two frames' slots for the head). The cold-start flow also matches them
-        with an estimator, as at test time.
+        with an estimator, as at test time. ``sample1``, ``sample2`` (B, K) are the input
+        indices of the points the network saw (K = min(N, M, ``num_points``); all points,
+        in order, when there are no more), ``scale_factor`` (B,) the input units per model
+        unit (1 without ``normalise``). A point that was not sampled takes the masks, labels
+        and fitted motion of its nearest sampled point (and the cold-start flow is carried
+        likewise unless it was given): the outputs on the sampled points are those of a call
+        on ``pc1[sample1]``, ``pc2[sample2]`` alone.
 
         With a ``postprocess``, also ``part_masks1, part_masks2`` (B, N, S') the masks after
         it (S' >= S: the slots, then appended pieces, zero where a cloud has fewer),
-        ``part_labels1, part_labels2`` (B, N) their argmax, ``part_slots1, part_slots2``
+        ``part_labels1, part_labels2`` their argmax, ``part_slots1, part_slots2``
         (B, S') the slot each column comes from (an appended column without points: -1), and
         ``part_rot1, part_trans1`` (B, S', 3, 3), (B, S', 3) (and ``*2``) that slot's motion
         (identity for -1). The pieces of the two frames are cut separately, so an appended
         column of frame 1 is not that of frame 2 (its slot is).
         """
         a, b, unbatched = check_cloud_pair(pc1, pc2)
-        p1 = torch.from_numpy(a).to(self.device)
-        p2 = torch.from_numpy(b).to(self.device)
-        cold = None
+        full1 = torch.from_numpy(a).to(self.device)
+        full2 = torch.from_numpy(b).to(self.device)
+        user_flow = None
         if flow is not None:
-            cold = torch.from_numpy(check_flow(flow, a)).to(self.device)
+            user_flow = torch.from_numpy(check_flow(flow, a)).to(self.device)
+        count = min(full1.shape[1], full2.shape[1], self.num_points or full1.shape[1])
+        sample1, sample2 = sample_indices(full1, count), sample_indices(full2, count)
+        s1, s2 = gather_points(full1, sample1), gather_points(full2, sample2)
+        norm = (Normalisation.fit(s1, s2, float(self.scale["rms_radius"])) if self.normalise
+                else Normalisation.identity(s1))
+        p1, p2 = norm.points_to_model(s1), norm.points_to_model(s2)
+        cold = None
+        if user_flow is not None:
+            cold = norm.vectors_to_model(gather_points(user_flow, sample1))
         elif self.motion is not None:
             cold = self.cold_start_flow(p1, p2)
         # the cold-start flow matches the two frames' slots for the motion head, as at test time
@@ -173,28 +204,42 @@ class Segmenter:
         if len(self.rotations):
             masks1, masks2 = rotation_ensemble_masks(self.net, p1, p2, masks1, masks2,
                                                      self.rotations)
-        head_flow = rigid_flow(p1, masks1, out["rot"], out["trans"])
+        near1, near2 = nearest_sample(full1, s1), nearest_sample(full2, s2)
+        full_masks1, full_masks2 = carry_back(masks1, near1), carry_back(masks2, near2)
+        head_rot, head_trans = norm.motion_to_input(out["rot"], out["trans"])
+        head_flow = rigid_flow(full1, full_masks1, head_rot, head_trans)
         result = {
-            "masks1": masks1,
-            "masks2": masks2,
-            "labels1": masks1.argmax(-1),
-            "labels2": masks2.argmax(-1),
-            "head_rot": out["rot"],
-            "head_trans": out["trans"],
+            "masks1": full_masks1,
+            "masks2": full_masks2,
+            "labels1": full_masks1.argmax(-1),
+            "labels2": full_masks2.argmax(-1),
+            "head_rot": head_rot,
+            "head_trans": head_trans,
             "head_flow": head_flow,
+            "sample1": sample1,
+            "sample2": sample2,
+            "scale_factor": norm.factor.view(-1),
         }
-        rot, trans, refined = out["rot"], out["trans"], head_flow
+        full_cold = None
         if cold is not None:
-            result["cold_flow"] = cold
+            full_cold = (user_flow if user_flow is not None
+                         else carry_back(norm.vectors_to_input(cold), near1))
+            result["cold_flow"] = full_cold
+        rot, trans, refined = head_rot, head_trans, head_flow
         if self.motion is not None:
             estimate = self.motion(p1, p2, cold, masks1, masks2)
-            rot, trans, refined = estimate["rot"], estimate["trans"], estimate["flow"]
+            rot, trans = norm.motion_to_input(estimate["rot"], estimate["trans"])
+            moved = rigid_flow(full1, carry_back(estimate["fit_masks"], near1), rot, trans)
+            keep = carry_back(estimate["keep"], near1)[..., None]
+            refined = torch.where(keep, moved, full_cold)
         result.update(rot=rot, trans=trans, flow=refined)
         if self.postprocess is not None:
-            for frame, points, masks in (("1", p1, masks1), ("2", p2, masks2)):
+            frames = (("1", p1, masks1, near1), ("2", p2, masks2, near2))
+            for frame, points, masks, near in frames:
                 parts = self.postprocess(points, masks)
-                result[f"part_masks{frame}"] = parts
-                result[f"part_labels{frame}"] = parts.argmax(-1)
+                full_parts = carry_back(parts, near)
+                result[f"part_masks{frame}"] = full_parts
+                result[f"part_labels{frame}"] = full_parts.argmax(-1)
                 slots = source_slots(masks, parts)
                 result[f"part_slots{frame}"] = slots
                 result[f"part_rot{frame}"], result[f"part_trans{frame}"] = slot_motions(

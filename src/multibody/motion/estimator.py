@@ -47,8 +47,10 @@ class PartMotionEstimator:
         robust_iters: reweighting rounds of the robust Kabsch (0: plain weighted Kabsch).
         robust_scale: residual (scene units) at which a point's Kabsch weight halves.
     Call: pc1 (B, N, 3), pc2 (B, M, 3), flow (B, N, 3) of pc1, masks1 (B, N, S),
-    masks2 (B, M, S) -> dict(rot (B, S, 3, 3), trans (B, S, 3), flow (B, N, 3)); the slots
-    are frame 1's.
+    masks2 (B, M, S) -> dict(rot (B, S, 3, 3), trans (B, S, 3), flow (B, N, 3),
+    fit_masks (B, N, S), keep (B, N) bool); the slots are frame 1's. ``flow`` is
+    ``rigid_flow(pc1, fit_masks, rot, trans)`` where ``keep`` and the cold-start flow elsewhere,
+    so that other points (a denser cloud of the same surface) can be moved alike.
     """
 
     def __init__(
@@ -114,4 +116,5 @@ class PartMotionEstimator:
             refined, rot, trans = object_aware_icp(pc1, pc2, start, fit_masks, masks2,
                                                    self.icp_iters, self.temperature)
         refined = torch.where(keep[..., None], refined, flow)
-        return {"rot": rot.to(dtype), "trans": trans.to(dtype), "flow": refined.to(dtype)}
+        return {"rot": rot.to(dtype), "trans": trans.to(dtype), "flow": refined.to(dtype),
+                "fit_masks": fit_masks.to(dtype), "keep": keep}
