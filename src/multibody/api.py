@@ -31,6 +31,18 @@ from multibody.resampling import Normalisation, carry_back, nearest_sample, samp
 
 #: the network normalises features over each cloud, which needs two points at least
 MIN_POINTS = 2
+#: the model shipped with the package, ``load("pretrained")``: trained on generated articulated
+#: depth scans only, by the command in docs/pretrained.md
+PRETRAINED = Path(__file__).parent / "pretrained" / "articulated_scans.pt"
+
+
+def model_path(path: str | Path) -> Path:
+    """``path``, or the shipped model's file for ``"pretrained"``."""
+    if str(path) != "pretrained":
+        return Path(path)
+    if not PRETRAINED.is_file():
+        raise FileNotFoundError(f"the pretrained model is not installed at {PRETRAINED}")
+    return PRETRAINED
 
 
 def check_cloud_pair(pc1: Any, pc2: Any) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -263,7 +275,8 @@ def load(
     rotation_seed: int = 0,
     apply_postprocess: bool = True,
 ) -> Segmenter:
-    """A :class:`Segmenter` from an export file (``.pt``), a train.py checkpoint or a run dir.
+    """A :class:`Segmenter` from an export file (``.pt``), a train.py checkpoint, a run dir
+    or ``"pretrained"`` (the model shipped with the package, :data:`PRETRAINED`).
 
     ``which`` picks the ``best``, ``last`` or ``tested`` checkpoint of a run directory
     (:func:`multibody.export.resolve_checkpoint`); ``rotations`` and ``rotation_seed`` set the
@@ -271,7 +284,7 @@ def load(
     ``postprocess`` config, if it has one), so that ``part_labels1`` are the parts its metrics
     scored. The motion estimator is the run's (conf/motion).
     """
-    loaded = load_inference(path, which)
+    loaded = load_inference(model_path(path), which)
     postprocess = (instantiate(loaded.postprocess)
                    if apply_postprocess and loaded.postprocess else None)
     motion = instantiate(loaded.motion) if loaded.motion else None
