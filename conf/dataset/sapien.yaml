@@ -38,6 +38,10 @@ datamodule:
 scale:
   num_points: 512
   radius: 0.2
+  # RMS distance of a frame's points from their centroid; the Python API scales a user's pair
+  # to it (multibody.resampling). Measured on the generated articulated train split: 0.307 for
+  # complete clouds, 0.303 for depth scans (objects of bounding-box diagonal 1)
+  rms_radius: 0.3
   num_slots: 8
   # y is up in the camera frames (OGC augments SAPIEN about y; our generators use y-up cameras)
   up_axis: 1

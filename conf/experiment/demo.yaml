@@ -1,6 +1,7 @@
 # @package _global_
 # The README's main job: the full unsupervised model on the small generated articulated
-# dataset, sized for 2 CPU cores (about 15 minutes including data generation and test).
+# dataset, sized for 2 CPU cores. Its budget is counted in epochs, so a busy machine slows it
+# down but does not change its result (docs/benchmarks.md has the minutes, idle and busy).
 #   python train.py experiment=demo
 # Two options on top of model=ours_unsup (docs/findings.md, sessions 15 and 16): the merge
 # term, which pulls together slots whose Kabsch motions explain each other's points, and
@@ -22,5 +23,4 @@ model:
       lr: 1.0e-3
 
 trainer:
-  max_epochs: 16
-  max_time: "00:00:13:00"
+  max_epochs: 11

@@ -50,14 +50,18 @@ from multibody.data.meshes import (
     translation,
 )
 from multibody.data.sapien import part_flow
+from multibody.data.synthesis import raycasting_scene
 
 __all__ = [
     "CATEGORIES",
     "DEFAULT_CAMERA",
     "DEFAULT_NOISE",
+    "DEFAULT_SCANNER",
+    "VIEWS",
     "SPLIT_CATEGORIES",
     "ArticulatedObject",
     "CameraRig",
+    "DepthScanner",
     "FlowNoise",
     "Joint",
     "RigidSceneWriter",
@@ -71,6 +75,8 @@ __all__ = [
     "resolve_split_categories",
     "sample_cameras",
     "sample_joint_states",
+    "scan",
+    "scan_frame",
     "split_counts",
     "write_rigid_scene",
     "write_scene",
@@ -156,8 +162,48 @@ class FlowNoise:
             raise ValueError(f"noise.bleed_radius must be >= 0 (0: off), got {self.bleed_radius}")
 
 
+@dataclass(frozen=True)
+class DepthScanner:
+    """What one depth camera sees of the object, as in MultiBodySync's SAPIEN scans: rays of a
+    ``width_px`` x ``height_px`` pinhole camera with a ``fov_deg`` field of view cast from
+    the frame's camera (:class:`CameraRig`), so only the visible side is sampled.
+
+    Returns are lost where the surface is seen at a grazing angle: a return survives with
+    probability ``min(1, cos / grazing_cos)`` for ``cos`` the cosine between the ray and the
+    surface normal; and a fraction ``dropout`` of the rest at random. Each return is displaced
+    along its ray by Gaussian noise of std ``depth_sigma * depth**2`` (structured-light and
+    time-of-flight sensors err with the square of the depth). The returns are reduced to the
+    frame's point count by a uniform random subset (or repeated when there are fewer), which
+    keeps the sensor's density; farthest point sampling would favour the noisiest returns,
+    which stand out of the surface.
+    """
+
+    fov_deg: float = 50.0
+    width_px: int = 240
+    height_px: int = 180
+    grazing_cos: float = 0.25
+    dropout: float = 0.05
+    depth_sigma: float = 0.002
+    #: cameras redrawn per frame until every frame shows two parts of ``min_points_per_part``
+    attempts: int = 20
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.fov_deg < 180.0 and self.width_px > 0 and self.height_px > 0):
+            raise ValueError(f"scanner: need 0 < fov_deg < 180 and positive image sizes, got "
+                             f"{self.fov_deg}, {self.width_px}x{self.height_px}")
+        if not (0.0 <= self.grazing_cos < 1.0 and 0.0 <= self.dropout < 1.0):
+            raise ValueError(f"scanner: grazing_cos and dropout must be in [0, 1), got "
+                             f"{self.grazing_cos}, {self.dropout}")
+        if not (self.depth_sigma >= 0.0 and self.attempts >= 1):
+            raise ValueError(f"scanner: need depth_sigma >= 0 and attempts >= 1, got "
+                             f"{self.depth_sigma}, {self.attempts}")
+
+
+#: how each frame is sampled: the complete surface, or a depth camera's view of it
+VIEWS = ("complete", "scan")
 DEFAULT_CAMERA = CameraRig()
 DEFAULT_NOISE = FlowNoise()
+DEFAULT_SCANNER = DepthScanner()
 
 
 # ----------------------------------------------------------------------------- categories
@@ -689,6 +735,95 @@ def render(
     return np.stack(pcs).astype(np.float32), np.stack(segms).astype(np.int64)
 
 
+def scan_frame(
+    meshes: list[trimesh.Trimesh],
+    to_camera: np.ndarray,
+    num_points: int,
+    scanner: DepthScanner,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One depth scan (:class:`DepthScanner`) of the parts posed by ``to_camera`` (P, 4, 4)
+    part-local -> camera, the camera at the origin looking along -z with y up.
+
+    Returns points (num_points, 3) float32 in the camera frame and labels (num_points,)
+    int64 in 1..P (empty arrays when the camera sees nothing).
+    """
+    posed = [m.copy().apply_transform(pose) for m, pose in zip(meshes, to_camera, strict=True)]
+    scene = raycasting_scene(posed)
+    rays = scene.create_rays_pinhole(
+        fov_deg=scanner.fov_deg, center=[0.0, 0.0, -1.0], eye=[0.0, 0.0, 0.0],
+        up=[0.0, 1.0, 0.0], width_px=scanner.width_px, height_px=scanner.height_px,
+    )
+    hits = scene.cast_rays(rays)
+    t_hit = hits["t_hit"].numpy().reshape(-1)
+    rays = rays.numpy().reshape(-1, 6)
+    seen = np.isfinite(t_hit)
+    if not seen.any():
+        return np.zeros((0, 3), np.float32), np.zeros(0, np.int64)
+    direction = rays[seen, 3:] / np.linalg.norm(rays[seen, 3:], axis=1, keepdims=True)
+    depth_along = t_hit[seen] * np.linalg.norm(rays[seen, 3:], axis=1)
+    normals = hits["primitive_normals"].numpy().reshape(-1, 3)[seen]
+    cos = np.abs((normals * direction).sum(1))
+    survive = np.minimum(1.0, cos / scanner.grazing_cos) if scanner.grazing_cos > 0 else 1.0
+    kept = rng.random(len(cos)) < survive * (1.0 - scanner.dropout)
+    depth = depth_along[kept]
+    points = direction[kept] * depth[:, None]
+    points += direction[kept] * rng.normal(0.0, 1.0, (len(depth), 1)) * (
+        scanner.depth_sigma * (-points[:, 2:3]) ** 2)
+    labels = hits["geometry_ids"].numpy().reshape(-1)[seen][kept].astype(np.int64) + 1
+    if not len(points):
+        return np.zeros((0, 3), np.float32), np.zeros(0, np.int64)
+    idx = random_subset(len(points), num_points, rng)
+    return points[idx].astype(np.float32), labels[idx]
+
+
+def random_subset(n: int, m: int, rng: np.random.Generator) -> np.ndarray:
+    """Indices (m,) of ``m`` of ``n`` items drawn without replacement, in ascending order;
+    with ``n < m`` all of them and ``m - n`` drawn again."""
+    if n < m:
+        return np.concatenate([np.arange(n), rng.choice(n, m - n)])
+    return np.sort(rng.choice(n, m, replace=False))
+
+
+def scan(
+    meshes: list[trimesh.Trimesh],
+    poses: np.ndarray,
+    rig: CameraRig,
+    scanner: DepthScanner,
+    num_points: int,
+    min_per_part: int,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Depth scans of every frame, each from its own camera.
+
+    A frame's camera is redrawn (up to ``scanner.attempts`` times) until the scan shows two
+    parts with ``min_per_part`` points or more (the SAPIEN loader needs two parts a frame);
+    the best-covered draw is kept otherwise. poses (F, P, 4, 4) -> pc (F, N, 3) float32,
+    segm (F, N) int64 in 1..P, cams (F, 4, 4).
+    """
+    frames = len(poses)
+    cams = sample_cameras(frames, rig, rng)
+    pcs, segms = [], []
+    for f in range(frames):
+        best = None
+        for _ in range(scanner.attempts):
+            points, labels = scan_frame(meshes, np.linalg.inv(cams[f]) @ poses[f], num_points,
+                                        scanner, rng)
+            counts = np.bincount(labels, minlength=poses.shape[1] + 1)[1:]
+            covered = int((counts >= min_per_part).sum()) if len(labels) else -1
+            if best is None or covered > best[0]:
+                best = (covered, points, labels, cams[f].copy())
+            if covered >= 2:
+                break
+            cams[f] = sample_cameras(frames, rig, rng)[f]
+        covered, points, labels, cams[f] = best
+        if covered < 1:
+            raise ValueError(f"scan: no camera of {scanner.attempts} saw the object in frame {f}")
+        pcs.append(points)
+        segms.append(labels)
+    return np.stack(pcs), np.stack(segms), cams
+
+
 def noisy_flow(
     points: np.ndarray, gt_flow: np.ndarray, noise: FlowNoise, rng: np.random.Generator
 ) -> np.ndarray:
@@ -762,14 +897,24 @@ def write_rigid_scene(
     camera: CameraRig,
     noise: FlowNoise,
     flow_method: str,
+    view: str = "complete",
+    scanner: DepthScanner = DEFAULT_SCANNER,
 ) -> Path:
     """Normalise, view, sample and write one scene plus its simulated flow estimate.
 
     meshes: P part meshes (part-local frames); poses (F, P, 4, 4) part-local -> world.
+    ``view`` ``complete`` samples the whole surface, ``scan`` what a depth camera sees.
     """
+    if view not in VIEWS:
+        raise ValueError(f"view must be one of {VIEWS}, got {view!r}")
     meshes, poses = normalise(meshes, poses, object_size)
-    cams = sample_cameras(len(poses), camera, rng)
-    pc, segm = render(PartSampler(meshes), poses, cams, num_points, min_points_per_part, rng)
+    if view == "scan":
+        pc, segm, cams = scan(meshes, poses, camera, scanner, num_points, min_points_per_part,
+                              rng)
+    else:
+        cams = sample_cameras(len(poses), camera, rng)
+        pc, segm = render(PartSampler(meshes), poses, cams, num_points, min_points_per_part,
+                          rng)
     path = write_scene(folder, scene_id, pc, segm, cams, poses)
     flows = []
     # OGC's six pairs draw first, so their flow is that of data written with those six only
@@ -813,6 +958,8 @@ class RigidSceneWriter:
     camera: CameraRig | Mapping[str, Any]
     noise: FlowNoise | Mapping[str, Any]
     flow_method: str
+    view: str = "complete"
+    scanner: DepthScanner | Mapping[str, Any] = DEFAULT_SCANNER
     meta: dict[str, list[int]] = field(default_factory=lambda: {s: [] for s in SPLIT_CATEGORIES})
     categories: dict[str, str] = field(default_factory=dict)
 
@@ -823,6 +970,10 @@ class RigidSceneWriter:
             self.camera = CameraRig(**self.camera)
         if isinstance(self.noise, Mapping):
             self.noise = FlowNoise(**self.noise)
+        if isinstance(self.scanner, Mapping):
+            self.scanner = DepthScanner(**self.scanner)
+        if self.view not in VIEWS:
+            raise ValueError(f"view must be one of {VIEWS}, got {self.view!r}")
 
     def scene_rng(self) -> np.random.Generator:
         """The random stream of the next scene."""
@@ -856,6 +1007,8 @@ class RigidSceneWriter:
             camera=self.camera,
             noise=self.noise,
             flow_method=self.flow_method,
+            view=self.view,
+            scanner=self.scanner,
         )
         self.meta[split].append(scene_id)
         self.categories[f"{scene_id:06d}"] = category
@@ -885,8 +1038,13 @@ def generate(
     noise: FlowNoise | Mapping[str, Any] = DEFAULT_NOISE,
     flow_method: str = "flowstep3d",
     split_categories: Mapping[str, Sequence[str]] | None = None,
+    view: str = "complete",
+    scanner: DepthScanner | Mapping[str, Any] = DEFAULT_SCANNER,
 ) -> None:
     """Write ``scenes`` articulated objects under ``<out>/<subset>/`` (see module docstring).
+
+    ``view`` ``scan`` samples each frame as one depth camera sees it (:class:`DepthScanner`,
+    ``scanner``'s settings) instead of the complete surface.
 
     Scene ids run 0..scenes-1 (train, then val, then test); within a split the categories
     take turns. Scene ``i`` draws from ``default_rng([seed, i])``, so output is deterministic.
@@ -897,7 +1055,7 @@ def generate(
     splits = resolve_split_categories(split_categories)
     writer = RigidSceneWriter(
         Path(out) / subset, seed, frames, num_points, min_points_per_part, object_size,
-        min_motion, camera, noise, flow_method,
+        min_motion, camera, noise, flow_method, view, scanner,
     )
     for split, count in split_counts(scenes, split_fractions).items():
         names = splits[split]

@@ -40,7 +40,10 @@ import yourdfpy
 from multibody.data.articulated import (
     DEFAULT_CAMERA,
     DEFAULT_NOISE,
+    DEFAULT_SCANNER,
+    VIEWS,
     CameraRig,
+    DepthScanner,
     FlowNoise,
     RigidSceneWriter,
     split_counts,
@@ -203,10 +206,13 @@ def convert(
     camera: CameraRig | Mapping[str, Any] = DEFAULT_CAMERA,
     noise: FlowNoise | Mapping[str, Any] = DEFAULT_NOISE,
     flow_method: str = "flowstep3d",
+    view: str = "complete",
+    scanner: DepthScanner | Mapping[str, Any] = DEFAULT_SCANNER,
 ) -> Path:
     """Write ``scenes_per_urdf`` scenes of every URDF under ``<out>/<subset>``; returns it.
 
     ``up``: the model's up axis (``z`` for ROS models, ``y``), turned onto the world's y.
+    ``view``: ``complete`` surfaces or ``scan`` (one depth camera's view, ``scanner``).
     Scene ``i`` draws from ``default_rng([seed, i])``.
     """
     if not urdfs:
@@ -219,7 +225,7 @@ def convert(
         raise ValueError(f"scenes_per_urdf must be >= 1, got {scenes_per_urdf}")
     writer = RigidSceneWriter(
         Path(out) / subset, seed, frames, num_points, min_points_per_part, object_size,
-        min_motion, camera, noise, flow_method,
+        min_motion, camera, noise, flow_method, view, scanner,
     )
     up_rotation = Z_UP_TO_Y_UP if up == "z" else np.eye(4)
     models = [load_model(Path(u)) for u in urdfs]
@@ -248,6 +254,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--scenes-per-urdf", type=int, default=8)
     parser.add_argument("--split", default="auto", choices=["auto", "train", "val", "test"])
     parser.add_argument("--up", default="z", choices=["y", "z"], help="the models' up axis")
+    parser.add_argument("--view", default="complete", choices=VIEWS,
+                        help="complete surfaces, or what one depth camera sees")
     args = parser.parse_args(argv)
     folder = convert(
         args.urdfs,
@@ -258,6 +266,7 @@ def main(argv: list[str] | None = None) -> None:
         scenes_per_urdf=args.scenes_per_urdf,
         split=args.split,
         up=args.up,
+        view=args.view,
     )
     print(f"wrote {len(args.urdfs) * args.scenes_per_urdf} scenes to {folder}")
 
