@@ -121,10 +121,16 @@ def test_splits_have_disjoint_categories(root):
 
 
 def test_split_categories_replace_the_default_splits_and_keep_val_and_test_objects(tmp_path):
-    conf = Path(__file__).parents[1] / "conf" / "dataset" / "articulated_wide.yaml"
-    wide = OmegaConf.to_container(OmegaConf.load(conf).datamodule.generate.split_categories)
+    folder = Path(__file__).parents[1] / "conf" / "dataset"
+    wide, scans = (OmegaConf.to_container(OmegaConf.load(folder / f"{name}.yaml")
+                                          .datamodule.generate.split_categories)
+                   for name in ("articulated_wide", "articulated_scans"))
+    # the scans train on every category; the wide data on all but the five newest
+    assert set.union(*map(set, art.resolve_split_categories(scans).values())) == set(
+        art.CATEGORIES)
     splits = art.resolve_split_categories(wide)
-    assert set.union(*map(set, splits.values())) == set(art.CATEGORIES)
+    assert set(scans["train"]) - set(splits["train"]) == {
+        "door", "washing_machine", "toilet", "trashcan", "window"}
     assert {s: splits[s] for s in ("val", "test")} == {
         s: art.SPLIT_CATEGORIES[s] for s in ("val", "test")
     }

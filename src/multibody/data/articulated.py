@@ -157,7 +157,8 @@ class FlowNoise:
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.outlier_fraction <= 1.0:
-            raise ValueError(f"noise.outlier_fraction must be in [0, 1], got {self.outlier_fraction}")
+            raise ValueError(
+                f"noise.outlier_fraction must be in [0, 1], got {self.outlier_fraction}")
         if not self.bleed_radius >= 0.0:  # also refuses NaN
             raise ValueError(f"noise.bleed_radius must be >= 0 (0: off), got {self.bleed_radius}")
 
@@ -570,6 +571,113 @@ def bucket(rng: np.random.Generator) -> ArticulatedObject:
     return ArticulatedObject("bucket", [body, handle], [joint])
 
 
+# More categories of MultiBodySync's SAPIEN kinds, for training on more variety (in no
+# default split, so the default data stays as it was; dataset=articulated_scans trains on them).
+
+
+def door(rng: np.random.Generator) -> ArticulatedObject:
+    w, h, t = _u(rng, 0.5, 0.9), _u(rng, 1.2, 2.0), _u(rng, 0.03, 0.06)
+    frame_w = _u(rng, 0.04, 0.08)
+    frame = trimesh.util.concatenate([
+        box((frame_w, h, t * 2), (-w / 2 - frame_w / 2, h / 2, 0)),
+        box((frame_w, h, t * 2), (w / 2 + frame_w / 2, h / 2, 0)),
+        box((w + 2 * frame_w, frame_w, t * 2), (0, h + frame_w / 2, 0)),
+    ])
+    side = str(rng.choice(["left", "right"]))
+    hinge = -w / 2 if side == "left" else w / 2
+    panel, joint = _door(w, h, t, hinge, h / 2, -t / 2, side, _u(rng, 1.2, 1.8))
+    meshes, joints = [frame, panel], [joint]
+    if rng.random() < 0.5:  # a lever handle turning on the door
+        sign = 1.0 if side == "left" else -1.0
+        hub = (hinge + sign * w * 0.85, h * 0.5, t * 1.5)
+        lever = trimesh.util.concatenate([
+            cylinder(t * 0.5, t, hub, 2),
+            segment(np.array(hub) + [0, 0, t * 0.5], np.array(hub) + [-sign * w * 0.15, 0, t * 0.5],
+                    t * 0.25),
+        ])
+        meshes.append(lever)
+        joints.append(Joint(1, "revolute", (0, 0, 1), (-0.8, 0.0), hub))
+    return ArticulatedObject("door", meshes, joints)
+
+
+def washing_machine(rng: np.random.Generator) -> ArticulatedObject:
+    w, h, d, t = _u(rng, 0.5, 0.7), _u(rng, 0.7, 0.95), _u(rng, 0.5, 0.65), _u(rng, 0.02, 0.04)
+    body = box((w, h, d), (0, h / 2, 0))
+    r = min(w, h) * _u(rng, 0.28, 0.36)
+    cy = h * _u(rng, 0.4, 0.5)
+    porthole = trimesh.util.concatenate([
+        cylinder(r, t, (0, cy, d / 2 + t / 2), 2, sections=24),
+        ring(r, t * 0.6, (0, cy, d / 2 + t), 2),
+    ])
+    side = float(rng.choice([-1.0, 1.0]))
+    joints = [Joint(0, "revolute", (0, -side, 0), (0.0, _u(rng, 1.2, 1.8)),
+                    (side * r, cy, d / 2))]
+    meshes = [body, porthole]
+    for x in np.linspace(-w / 3, w / 3, int(rng.integers(1, 3))):
+        knob, center = _knob(h * 0.12, float(x), h * 0.92, d / 2)
+        meshes.append(knob)
+        joints.append(Joint(0, "revolute", (0, 0, 1), (0.0, _u(rng, 2.0, 4.5)), center))
+    return ArticulatedObject("washing_machine", meshes, joints)
+
+
+def toilet(rng: np.random.Generator) -> ArticulatedObject:
+    w, h, d, t = _u(rng, 0.35, 0.45), _u(rng, 0.38, 0.45), _u(rng, 0.5, 0.65), _u(rng, 0.02, 0.04)
+    tank_d = d * _u(rng, 0.25, 0.35)
+    base = trimesh.util.concatenate([
+        open_box((w, h, d - tank_d), (0, h / 2, tank_d / 2), t, "+y"),
+        box((w * 1.1, h * _u(rng, 0.7, 1.0), tank_d), (0, h * 1.35, -d / 2 + tank_d / 2)),
+    ])
+    hinge = (0.0, h, -d / 2 + tank_d)
+    seat_d = d - tank_d
+    seat = ring(w * 0.4, t * 0.8, (0, h + t, tank_d / 2), 1)
+    lid = box((w * 0.95, t, seat_d), (0, h + 2.5 * t, tank_d / 2))
+    # both turn about the same back hinge line: about -x a positive state lifts them
+    joints = [Joint(0, "revolute", (-1, 0, 0), (0.0, _u(rng, 1.2, 1.6)), hinge)]
+    meshes = [base, lid]
+    if rng.random() < 0.6:
+        meshes.append(seat)
+        joints.append(Joint(0, "revolute", (-1, 0, 0), (0.0, _u(rng, 1.0, 1.5)), hinge))
+    return ArticulatedObject("toilet", meshes, joints)
+
+
+def trashcan(rng: np.random.Generator) -> ArticulatedObject:
+    r, h, t = _u(rng, 0.15, 0.25), _u(rng, 0.4, 0.7), _u(rng, 0.01, 0.02)
+    square = rng.random() < 0.5
+    body = (open_box((2 * r, h, 2 * r), (0, h / 2, 0), t, "+y") if square
+            else cylinder(r, h, (0, h / 2, 0), 1, sections=24))
+    lid = (box((2 * r, t * 2, 2 * r), (0, h + t, 0)) if square
+           else cylinder(r * 1.02, t * 2, (0, h + t, 0), 1, sections=24))
+    meshes = [body, lid]
+    joints = [Joint(0, "revolute", (-1, 0, 0), (0.0, _u(rng, 1.0, 1.6)), (0, h, -r))]
+    if rng.random() < 0.5:  # a foot pedal at the front that works the lid
+        pedal = box((r * 0.6, t * 2, r * 0.4), (0, h * 0.05, r + r * 0.2))
+        meshes.append(pedal)
+        joints.append(Joint(0, "revolute", (1, 0, 0), (0.0, 0.4), (0, h * 0.05, r)))
+    return ArticulatedObject("trashcan", meshes, joints)
+
+
+def window(rng: np.random.Generator) -> ArticulatedObject:
+    w, h, t = _u(rng, 0.6, 1.2), _u(rng, 0.5, 1.0), _u(rng, 0.03, 0.06)
+    f = _u(rng, 0.03, 0.06)
+    frame = trimesh.util.concatenate([
+        box((w + 2 * f, f, t * 3), (0, -f / 2, 0)),
+        box((w + 2 * f, f, t * 3), (0, h + f / 2, 0)),
+        box((f, h, t * 3), (-w / 2 - f / 2, h / 2, 0)),
+        box((f, h, t * 3), (w / 2 + f / 2, h / 2, 0)),
+    ])
+    meshes, joints = [frame], []
+    panes = int(rng.integers(1, 3))
+    pane_w = w / 2
+    for k in range(panes):  # sliding sashes in two tracks, each covering half the opening
+        x = -w / 4 if k == 0 else w / 4
+        z = t * (k - 0.5) * 1.2
+        sash = open_box((pane_w, h * 0.96, t), (x, h / 2, z), f * 0.6, "+z")
+        meshes.append(sash)
+        direction = 1.0 if k == 0 else -1.0
+        joints.append(Joint(0, "prismatic", (direction, 0, 0), (0.0, pane_w * _u(rng, 0.6, 0.95))))
+    return ArticulatedObject("window", meshes, joints)
+
+
 CATEGORIES: dict[str, Callable[[np.random.Generator], ArticulatedObject]] = {
     f.__name__: f
     for f in (
@@ -589,6 +697,11 @@ CATEGORIES: dict[str, Callable[[np.random.Generator], ArticulatedObject]] = {
         stapler,
         desk_fan,
         bucket,
+        door,
+        washing_machine,
+        toilet,
+        trashcan,
+        window,
     )
 }
 SPLIT_CATEGORIES: dict[str, tuple[str, ...]] = {
