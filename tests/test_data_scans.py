@@ -93,3 +93,19 @@ def test_bad_scanner_settings_are_refused():
         art.DepthScanner(dropout=1.0)
     with pytest.raises(ValueError, match="view must be one of"):
         art.generate("unused", scenes=1, seed=0, view="lidar")
+
+
+@pytest.mark.parametrize("category", sorted(art.CATEGORIES))
+def test_every_category_shows_two_parts_in_every_scan(category):
+    """No part swings into its body or hides for good: some camera sees two parts of 16
+    points in every frame (the SAPIEN loader refuses a frame of one part)."""
+    for scene in range(2):
+        rng = np.random.default_rng([5, scene])
+        obj = art.build_object(category, rng)
+        limits = np.array([j.limits for j in obj.joints])
+        states = art.sample_joint_states(limits, 4, 0.15, rng)
+        meshes, poses = art.normalise(obj.meshes, art.forward_kinematics(obj, states), 1.0)
+        _, segm, _ = art.scan(meshes, poses, art.DEFAULT_CAMERA, art.DEFAULT_SCANNER, 512, 16,
+                              rng)
+        for frame in segm:
+            assert (np.bincount(frame)[1:] >= 16).sum() >= 2

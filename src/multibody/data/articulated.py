@@ -610,7 +610,8 @@ def washing_machine(rng: np.random.Generator) -> ArticulatedObject:
         ring(r, t * 0.6, (0, cy, d / 2 + t), 2),
     ])
     side = float(rng.choice([-1.0, 1.0]))
-    joints = [Joint(0, "revolute", (0, -side, 0), (0.0, _u(rng, 1.2, 1.8)),
+    # hinged at the side x = side * r: about side * y a positive state swings it outwards
+    joints = [Joint(0, "revolute", (0, side, 0), (0.0, _u(rng, 1.2, 1.8)),
                     (side * r, cy, d / 2))]
     meshes = [body, porthole]
     for x in np.linspace(-w / 3, w / 3, int(rng.integers(1, 3))):
