@@ -12,7 +12,9 @@ post-process) with the evaluation protocol's AP (``multibody.metrics``) on the t
 - ``complete``: the complete clouds' test categories (``dataset=articulated``),
 
 and DBSCAN (``python eval.py model=dbscan``, its settings unchanged) on the same pairs with
-the data's cold-start flow. The datasets are generated first where missing. The last line
+the data's cold-start flow. The datasets are generated first where missing. ``--pictures
+DIR`` also draws the first test pair of every held-out model (not selected: the first), the
+network's parts and motions above the ground truth (``DIR/<model>.png``). The last line
 printed is JSON: ``{name: {"model_AP": a, "dbscan_AP": b}, "model": ..., "command": ...}``.
 """
 
@@ -32,6 +34,7 @@ from multibody.data.generate import generate_dataset
 from multibody.data.sapien import SapienDataset
 from multibody.data.urdf import convert
 from multibody.metrics import SegmentationMetrics
+from multibody.viz.render import PairView, RenderStyle, save_view
 
 ROOT = Path(__file__).resolve().parents[1]
 URDFS = sorted((ROOT / "benchmarks" / "held_out_urdfs").glob("*.urdf"))
@@ -70,6 +73,27 @@ def model_ap(segmenter: multibody.api.Segmenter, root: Path) -> float:
     return metric.compute()["AP"]
 
 
+def draw_first_pairs(segmenter: multibody.api.Segmenter, root: Path, out: Path) -> list[Path]:
+    """``out/<model>.png``: the first test pair of every model (category) of the data at
+    ``root``, the network's parts (its slots, before the post-process splits a slot's
+    separate pieces) and their motions above the ground truth."""
+    ds = SapienDataset(root, split="test")
+    categories = json.loads((root / "mbs-sapien" / "categories.json").read_text())
+    out.mkdir(parents=True, exist_ok=True)
+    written, seen = [], set()
+    for index, key in enumerate(ds.pairs):
+        name = categories[key.scene]
+        if name in seen:
+            continue
+        seen.add(name)
+        item = ds.load_pair(index)
+        pred = segmenter.segment(item["pc1"], item["pc2"])
+        view = PairView(name, item["pc1"], item["pc2"], pred["labels1"], pred["labels2"],
+                        item["segm1"], item["segm2"], pred["rot"], pred["trans"])
+        written.append(save_view(view, out, RenderStyle(), ply=False)[1][0])
+    return written
+
+
 def dbscan_ap(root: Path, out: Path) -> float:
     """Test AP of DBSCAN (``eval.py model=dbscan``) on the data at ``root``."""
     subprocess.run(
@@ -86,12 +110,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--model", default="pretrained",
                         help="'pretrained', an export file, a checkpoint or a run directory")
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--pictures", type=Path, help="draw the held-out models' first pairs")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     segmenter = multibody.load(args.model)
     segmenter.motion = None  # segmentation only: no cold-start flow to fit
     data = {"held_out_urdfs": held_out_urdfs(ROOT / "data" / "held_out_urdfs"),
             "scans": generated("articulated_scans"), "complete": generated("articulated")}
+    if args.pictures:
+        for path in draw_first_pairs(segmenter, data["held_out_urdfs"], args.pictures):
+            print(f"wrote {path}")
     result: dict[str, object] = {}
     for name, root in data.items():
         scores = {"model_AP": model_ap(segmenter, root),

@@ -1,7 +1,11 @@
-"""Export: weights + resolved net config in one .pt file, rebuilt without Hydra's app machinery.
+"""Export: weights + resolved net config in one .pt file, rebuilt without Hydra.
 
 ``tiny_run`` (a one-step training run on generated data) is shared with test_api / test_viz.
 """
+
+import functools
+import subprocess
+import sys
 
 import pytest
 import torch
@@ -9,6 +13,7 @@ from hydra.utils import instantiate
 
 from multibody.export import (
     EXPORT_FORMAT,
+    build,
     export,
     load_inference,
     load_network,
@@ -39,7 +44,10 @@ def test_export_file_rebuilds_the_trained_network(tiny_run, tmp_path):
         strict=False,
     )
     module.eval()
-    net = instantiate(payload["net_config"])  # the only Hydra piece: a plain function call
+    net = build(payload["net_config"])  # no Hydra: multibody.export.build
+    reference = instantiate(payload["net_config"])
+    assert [(k, v.shape) for k, v in net.state_dict().items()] == [
+        (k, v.shape) for k, v in reference.state_dict().items()]
     net.load_state_dict(payload["state_dict"], strict=True)
     net.eval()
     pc1, pc2 = pair_batch()
@@ -123,3 +131,35 @@ def test_bad_inputs_are_named(tiny_run, tmp_path):
     torch.save({"format": "something-else"}, other)
     with pytest.raises(ValueError, match="is not a multibody-export/1 file"):
         load_network(other)
+
+
+def test_build_calls_targets_and_makes_partials():
+    node = {"_target_": "multibody.motion.PartMotionEstimator", "method": "kabsch",
+            "robust_iters": 2}
+    estimator = build(node)
+    assert estimator.method == "kabsch" and estimator.robust_iters == 2
+    made = build({"_target_": "multibody.geometry.split_disconnected_slots", "_partial_": True,
+                  "radius": 0.1, "extra": [{"_target_": "builtins.dict", "a": 1}]})
+    assert isinstance(made, functools.partial) and made.keywords["extra"] == [{"a": 1}]
+    with pytest.raises(ValueError, match=r"unsupported keys \['_recursive_'\]"):
+        build({"_target_": "builtins.dict", "_recursive_": False})
+    with pytest.raises(ValueError, match="cannot locate 'multibody.nothing_here'"):
+        build({"_target_": "multibody.nothing_here"})
+
+
+def test_an_export_segments_without_hydra_omegaconf_or_lightning(tiny_run, tmp_path):
+    out = export(tiny_run, tmp_path / "model.pt")
+    script = (
+        "import sys\n"
+        "for name in ('hydra', 'omegaconf', 'lightning', 'torchmetrics'):\n"
+        "    sys.modules[name] = None  # any import of them fails\n"
+        "import numpy as np, multibody\n"
+        f"seg = multibody.load({str(out)!r})\n"
+        "pc = np.random.default_rng(0).standard_normal((64, 3)).astype('float32')\n"
+        "out = seg.segment(pc, pc + 0.01, flow=np.full_like(pc, 0.01))\n"
+        "print(out['labels1'].shape)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          cwd=tmp_path, check=False)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "(64,)"

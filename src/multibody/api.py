@@ -17,10 +17,9 @@ from typing import Any
 
 import numpy as np
 import torch
-from hydra.utils import instantiate
 from torch import nn
 
-from multibody.export import load_inference
+from multibody.export import build, load_inference
 from multibody.flow import NeuralPriorFlow
 from multibody.geometry.rotations import rigid_flow
 from multibody.geometry.sampling import gather_points
@@ -285,8 +284,8 @@ def load(
     scored. The motion estimator is the run's (conf/motion).
     """
     loaded = load_inference(model_path(path), which)
-    postprocess = (instantiate(loaded.postprocess)
+    postprocess = (build(loaded.postprocess)
                    if apply_postprocess and loaded.postprocess else None)
-    motion = instantiate(loaded.motion) if loaded.motion else None
+    motion = build(loaded.motion) if loaded.motion else None
     return Segmenter(loaded.net, loaded.scale, device, rotations, rotation_seed, postprocess,
                      motion)

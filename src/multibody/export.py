@@ -18,25 +18,29 @@
                   checkpoints written before this entry existed load conf/motion's default
     source        the checkpoint it came from
 
-The network is rebuilt by ``hydra.utils.instantiate(net_config)`` (a plain function call, no
-Hydra app or config files needed); :func:`load_network` does that for an export file, a
-Lightning checkpoint written by ``train.py`` or a run directory, and :func:`load_inference`
-also returns the run's post-process and motion estimator configs.
+The network is rebuilt by :func:`build` (what ``hydra.utils.instantiate`` does with such a
+node, without Hydra: an export file loads where only torch and numpy are);
+:func:`load_network` does that for an export file, a Lightning checkpoint written by
+``train.py`` or a run directory, and :func:`load_inference` also returns the run's
+post-process and motion estimator configs.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
+from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import torch
-from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
 if TYPE_CHECKING:
+    from omegaconf import DictConfig
+
     from multibody.metrics import SegmentationMetrics
 
 EXPORT_FORMAT = "multibody-export/1"
@@ -65,6 +69,8 @@ def resolve_checkpoint(path: str | Path, which: str = "best") -> Path:
     if not path.is_dir():
         raise FileNotFoundError(f"no checkpoint file or run directory at {path}")
     if which == "tested":
+        from omegaconf import OmegaConf  # a run directory's config: not on the export path
+
         run_config = path / ".hydra" / "config.yaml"
         tested = OmegaConf.load(run_config).get("test_ckpt") if run_config.is_file() else None
         which = tested or "best"
@@ -110,9 +116,52 @@ def net_state_dict(state_dict: dict[str, torch.Tensor]) -> dict[str, torch.Tenso
     return weights
 
 
+#: the keys of a config node that ``build`` reads itself; Hydra's other ones are refused
+_BUILD_KEYS = ("_target_", "_partial_")
+
+
+def locate(dotted: str) -> Any:
+    """The object a dotted path names (``multibody.models.net.MultibodyNet``)."""
+    parts = dotted.split(".")
+    for cut in range(len(parts) - 1, 0, -1):
+        try:
+            found: Any = importlib.import_module(".".join(parts[:cut]))
+        except ModuleNotFoundError:
+            continue
+        try:
+            for name in parts[cut:]:
+                found = getattr(found, name)
+        except AttributeError as err:
+            raise ValueError(f"cannot locate {dotted!r}: {err}") from err
+        return found
+    raise ValueError(f"cannot locate {dotted!r}: no module of it can be imported")
+
+
+def build(node: Any) -> Any:
+    """Build a recorded config node as ``hydra.utils.instantiate`` does, without Hydra.
+
+    A mapping with ``_target_`` calls that dotted callable with its other keys as keyword
+    arguments, each built first (``_partial_: true``: a ``functools.partial`` instead); other
+    mappings and lists are built item by item; plain values stay. The nodes are the resolved
+    ``model.net``, ``postprocess`` and ``motion`` configs a run records.
+    """
+    if isinstance(node, Mapping):
+        if "_target_" not in node:
+            return {key: build(value) for key, value in node.items()}
+        unknown = sorted(k for k in node if k.startswith("_") and k not in _BUILD_KEYS)
+        if unknown:
+            raise ValueError(f"build: {node['_target_']}: unsupported keys {unknown}")
+        kwargs = {key: build(value) for key, value in node.items() if key not in _BUILD_KEYS}
+        target = locate(node["_target_"])
+        return partial(target, **kwargs) if node.get("_partial_") else target(**kwargs)
+    if isinstance(node, (list, tuple)):
+        return [build(value) for value in node]
+    return node
+
+
 def build_net(net_config: dict[str, Any], state_dict: dict[str, torch.Tensor]) -> nn.Module:
-    """Instantiate the network from its config node and load its weights (strict), in eval mode."""
-    net = instantiate(net_config)
+    """Build the network from its config node and load its weights (strict), in eval mode."""
+    net = build(net_config)
     net.load_state_dict(state_dict, strict=True)
     return net.eval()
 
@@ -186,7 +235,7 @@ class Inference:
 
 def load_inference(path: str | Path, which: str = "best") -> Inference:
     """The network and inference configs (:class:`Inference`) of an export file, checkpoint
-    or run dir. ``postprocess`` is conf/postprocess's node (``instantiate`` gives a
+    or run dir. ``postprocess`` is conf/postprocess's node (:func:`build` gives a
     ``(points, masks) -> masks`` callable), None when the run scored the slots as they are."""
     if is_export_file(path):
         payload = read_export(path)
@@ -214,6 +263,9 @@ def run_dataset(run_dir: str | Path, split: str, root_dir: str | Path = ".") -> 
     ``root_dir`` stands in for ``paths.root_dir``, which the saved config leaves to Hydra (the
     data then lives under ``<root_dir>/data``). For diagnostics on any split (``scripts/``).
     """
+    from hydra.utils import instantiate
+    from omegaconf import OmegaConf
+
     run_dir, root = Path(run_dir), Path(root_dir).resolve()
     cfg = OmegaConf.load(run_dir / ".hydra" / "config.yaml")
     cfg.paths = {"root_dir": str(root), "data_dir": str(root / "data"),
