@@ -30,6 +30,8 @@ bench:
 	$(BIN)/python benchmarks/postprocess.py
 	$(BIN)/python benchmarks/baselines.py
 	$(BIN)/python benchmarks/motion.py
+	$(BIN)/python benchmarks/inference.py
+	$(BIN)/python benchmarks/pretrained.py
 
 baselines: install
 	bash scripts/baselines.sh
