@@ -105,7 +105,7 @@ def test_checkpoint_and_export_give_the_same_segmentation(segmenter, tiny_run): 
 def test_a_flow_matches_the_head_slots_without_an_estimator(segmenter):
     """Without a motion estimator the motions are the head's, over slots matched through the
     flow the user passes, exactly as the network computes them."""
-    plain = Segmenter(segmenter.net, segmenter.scale)
+    plain = Segmenter(segmenter.net, segmenter.scale, normalise=False)
     pc1, pc2 = clouds()
     flow = (pc2 - pc1).astype(np.float32)
     out = plain.segment(pc1, pc2, flow=flow)
@@ -198,12 +198,14 @@ def split_checkpoint(tiny_run, tmp_path_factory):  # noqa: F811
 
 def test_segment_applies_the_runs_postprocess(split_checkpoint, segmenter, tmp_path):
     pc1, pc2 = blobs()
-    plain = segmenter.segment(pc1, pc2)
+    plain = Segmenter(segmenter.net, segmenter.scale, motion=segmenter.motion,
+                      normalise=False).segment(pc1, pc2)
     assert "part_masks1" not in plain  # the tiny run scored its slots as they are
-    from_ckpt = multibody.load(split_checkpoint)
+    # in the input's units, so that the expected pieces are cut at the same radius
+    from_ckpt = multibody.load(split_checkpoint, normalise=False)
     exported = export(split_checkpoint, tmp_path / "split.pt")
     assert torch.load(exported, weights_only=True)["postprocess"] == SPLIT
-    for seg in (from_ckpt, multibody.load(exported)):
+    for seg in (from_ckpt, multibody.load(exported, normalise=False)):
         out = seg.segment(pc1, pc2)
         for key in ("masks1", "rot", "trans"):
             np.testing.assert_array_equal(out[key], plain[key])
@@ -230,7 +232,7 @@ def test_segment_applies_the_runs_postprocess(split_checkpoint, segmenter, tmp_p
 def test_batched_parts_pad_clouds_with_fewer_pieces(split_checkpoint):
     """A cloud cut into fewer pieces than its batch's most gets columns without points: slot
     -1 and the identity motion; the rest is what the cloud gives alone."""
-    seg = multibody.load(split_checkpoint)
+    seg = multibody.load(split_checkpoint, normalise=False)  # the blobs' own scale
     many, partner = blobs()
     one = 0.005 * np.random.default_rng(2).standard_normal(many.shape)  # one blob: no pieces
     alone = [seg.segment(many, partner), seg.segment(one, one + 0.01)]
@@ -298,5 +300,7 @@ def test_the_users_scale_is_normalised_and_undone(segmenter):
     np.testing.assert_allclose(big["trans"], k * base["trans"] + shift - moved,
                                atol=1e-3 * k)
     np.testing.assert_allclose(big["flow"], k * base["flow"], atol=1e-3 * k)
+    unscaled = {k: v for k, v in segmenter.scale.items() if k != "rms_radius"}
+    assert not Segmenter(segmenter.net, unscaled).normalise
     with pytest.raises(ValueError, match="rms_radius"):
-        Segmenter(segmenter.net, segmenter.scale, normalise=True)
+        Segmenter(segmenter.net, unscaled, normalise=True)

@@ -1,6 +1,8 @@
 """Reading a user's clouds (``multibody.pointclouds``) and ``python -m multibody.segment``."""
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import open3d as o3d
@@ -84,3 +86,24 @@ def test_cli_reports_bad_input_in_one_line(tmp_path, capsys):
         main([str(tmp_path / "none.ply"), str(tmp_path / "none.ply"), "--out", "x.ply"])
     assert exit_info.value.code == 2
     assert "none.ply: no such point-cloud file" in capsys.readouterr().err
+
+
+def test_the_shipped_model_segments_without_hydra_omegaconf_or_lightning(tmp_path):
+    """``load("pretrained")`` on a fresh clone: the package's file, a few MB, no config files
+    and no Hydra, OmegaConf or Lightning (their imports are made to fail)."""
+    from multibody.api import PRETRAINED
+
+    assert PRETRAINED.is_file() and PRETRAINED.stat().st_size < 5e6
+    script = (
+        "import sys\n"
+        "for name in ('hydra', 'omegaconf', 'lightning', 'torchmetrics'):\n"
+        "    sys.modules[name] = None\n"
+        "import numpy as np, multibody\n"
+        "pc = np.random.default_rng(0).standard_normal((700, 3)).astype('float32')\n"
+        "out = multibody.load('pretrained').segment(pc, pc + 0.01, flow=np.full_like(pc, 0.01))\n"
+        "print(out['part_labels1'].shape, out['sample1'].shape)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          cwd=tmp_path, check=False)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "(700,) (512,)"

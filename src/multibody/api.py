@@ -273,6 +273,7 @@ def load(
     rotations: int = 1,
     rotation_seed: int = 0,
     apply_postprocess: bool = True,
+    normalise: bool | None = None,
 ) -> Segmenter:
     """A :class:`Segmenter` from an export file (``.pt``), a train.py checkpoint, a run dir
     or ``"pretrained"`` (the model shipped with the package, :data:`PRETRAINED`).
@@ -281,11 +282,12 @@ def load(
     (:func:`multibody.export.resolve_checkpoint`); ``rotations`` and ``rotation_seed`` set the
     Segmenter's rotation ensemble; ``apply_postprocess`` gives it the run's post-process (its
     ``postprocess`` config, if it has one), so that ``part_labels1`` are the parts its metrics
-    scored. The motion estimator is the run's (conf/motion).
+    scored. The motion estimator is the run's (conf/motion). ``normalise``: the Segmenter's
+    scale normalisation (None: on when the training scale records ``rms_radius``).
     """
     loaded = load_inference(model_path(path), which)
     postprocess = (build(loaded.postprocess)
                    if apply_postprocess and loaded.postprocess else None)
     motion = build(loaded.motion) if loaded.motion else None
     return Segmenter(loaded.net, loaded.scale, device, rotations, rotation_seed, postprocess,
-                     motion)
+                     motion, normalise=normalise)
