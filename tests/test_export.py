@@ -147,6 +147,14 @@ def test_build_calls_targets_and_makes_partials():
         build({"_target_": "multibody.nothing_here"})
 
 
+def test_build_passes_over_a_removed_option_only_at_its_off_value():
+    head = {"_target_": "multibody.models.InvariantSegHead", "level_dims": [8], "num_slots": 4,
+            "num_anchors": 1, "position_encoding": False}
+    assert build({**head, "handedness": False}).embed[0].in_features == 8
+    with pytest.raises(TypeError, match="handedness"):
+        build({**head, "handedness": True})
+
+
 def test_an_export_segments_without_hydra_omegaconf_or_lightning(tiny_run, tmp_path):
     out = export(tiny_run, tmp_path / "model.pt")
     script = (

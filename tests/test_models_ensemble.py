@@ -93,7 +93,7 @@ def test_frame_two_is_permuted_by_frame_one_s_match():
 
 
 def test_the_ensemble_moves_less_under_a_rotation_than_one_pass():
-    net = _net(handedness=False)
+    net = _net()
     pc1, pc2 = _clouds()
     rotations = ensemble_rotations(8, seed=1).double()
     rot = _random_rotation(7)

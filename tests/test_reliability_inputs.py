@@ -101,6 +101,14 @@ def test_options_added_after_a_checkpoint_match_only_at_their_default():
                                                               "x": 0}, "n") != []
 
 
+def test_an_option_removed_since_a_checkpoint_matches_only_at_its_off_value():
+    head = {"_target_": "multibody.models.InvariantSegHead", "level_dims": [8], "num_slots": 4}
+    assert config_differences({**head, "handedness": False}, head, "seg_head") == []
+    assert config_differences({**head, "handedness": True}, head, "seg_head") == [
+        "seg_head.handedness: checkpoint True, current <missing>"
+    ]
+
+
 def train_config(data: Path, tmp_path: Path, *extra: str):
     overrides = [*TINY_OVERRIDES, *NO_LOGGER, *FAST, f"dataset.datamodule.root={data}", *extra]
     return compose_config(overrides, tmp_path, data_dir=data)

@@ -119,6 +119,20 @@ def net_state_dict(state_dict: dict[str, torch.Tensor]) -> dict[str, torch.Tenso
 #: the keys of a config node that ``build`` reads itself; Hydra's other ones are refused
 _BUILD_KEYS = ("_target_", "_partial_")
 
+#: options removed from the code (``_target_`` -> {key: the value that left it off}): the
+#: configs of runs trained before still record them, and at that value the network they
+#: describe is the one the code builds now, so such keys are passed over; at any other value
+#: the recorded network no longer exists and the key is kept, to fail loudly
+RETIRED_OPTIONS: dict[str, dict[str, Any]] = {
+    "multibody.models.InvariantSegHead": {"handedness": False},
+}
+
+
+def is_retired(node: Mapping, key: Any) -> bool:
+    """Whether ``node[key]`` is a removed option (:data:`RETIRED_OPTIONS`) at its off value."""
+    retired = RETIRED_OPTIONS.get(str(node.get("_target_")), {})
+    return key in retired and node[key] == retired[key]
+
 
 def locate(dotted: str) -> Any:
     """The object a dotted path names (``multibody.models.net.MultibodyNet``)."""
@@ -143,7 +157,8 @@ def build(node: Any) -> Any:
     A mapping with ``_target_`` calls that dotted callable with its other keys as keyword
     arguments, each built first (``_partial_: true``: a ``functools.partial`` instead); other
     mappings and lists are built item by item; plain values stay. The nodes are the resolved
-    ``model.net``, ``postprocess`` and ``motion`` configs a run records.
+    ``model.net``, ``postprocess`` and ``motion`` configs a run records; a removed option at
+    the value that left it off (:data:`RETIRED_OPTIONS`) is passed over.
     """
     if isinstance(node, Mapping):
         if "_target_" not in node:
@@ -151,7 +166,8 @@ def build(node: Any) -> Any:
         unknown = sorted(k for k in node if k.startswith("_") and k not in _BUILD_KEYS)
         if unknown:
             raise ValueError(f"build: {node['_target_']}: unsupported keys {unknown}")
-        kwargs = {key: build(value) for key, value in node.items() if key not in _BUILD_KEYS}
+        kwargs = {key: build(value) for key, value in node.items()
+                  if key not in _BUILD_KEYS and not is_retired(node, key)}  # fmt: skip
         target = locate(node["_target_"])
         return partial(target, **kwargs) if node.get("_partial_") else target(**kwargs)
     if isinstance(node, (list, tuple)):

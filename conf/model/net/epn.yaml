@@ -43,9 +43,6 @@ seg_head:
   # off: it lets the head memorise the part layout of the training categories (supervised
   # demo, unseen test categories: AP 39.1 with it, 48.0 without; docs/findings.md)
   position_encoding: false
-  # append two rotation-invariant coordinates that change sign under a reflection
-  # (multibody.geometry.chirality), so that mirror-image twin parts can take different slots
-  handedness: false
 motion_head:
   _target_: multibody.models.EquivariantMotionHead
   feat_dim: 32

@@ -8,7 +8,6 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from multibody.geometry.chirality import handedness_coordinates
 from multibody.geometry.interpolation import three_nn_interpolate
 from multibody.models.common import anchors_for, rotated_centered_xyz
 
@@ -35,9 +34,6 @@ class InvariantSegHead(nn.Module):
         num_slots: S; embed_dim, decoder_layers, num_heads, ffn_dim, dropout: the decoder.
         temperature: of the cosine softmax (OGC: 0.05).
         position_encoding: append each point's position in a cloud-level canonical frame.
-        handedness: append the two reflection-odd invariant coordinates of
-            :func:`~multibody.geometry.chirality.handedness_coordinates`, which tell mirror
-            twins apart without giving the head a frame to memorise layouts in.
     Input points (B, N, 3) and levels [(xyz (B, P, 3), feats (B, P, A, C))] -> (B, N, S).
     """
 
@@ -55,7 +51,6 @@ class InvariantSegHead(nn.Module):
         temperature: float = 0.05,
         norm_eps: float = 1e-5,
         position_encoding: bool = True,
-        handedness: bool = False,
     ) -> None:
         super().__init__()
         if invariance not in _INVARIANCE:
@@ -70,7 +65,6 @@ class InvariantSegHead(nn.Module):
         self.temperature = temperature
         self.norm_eps = norm_eps
         self.position_encoding = position_encoding
-        self.handedness = handedness
         self.register_buffer("anchors", anchors_for(num_anchors), persistent=False)
         # no bias: a constant shift of all anchors' logits cancels in the softmax; a single
         # anchor needs no selection at all
@@ -78,7 +72,7 @@ class InvariantSegHead(nn.Module):
             nn.Linear(c + 3, 1, bias=False) for c in self.level_dims if num_anchors > 1
         )
         self.embed = nn.Sequential(
-            nn.Linear(sum(self.level_dims) + 3 * position_encoding + 2 * handedness, embed_dim),
+            nn.Linear(sum(self.level_dims) + 3 * position_encoding, embed_dim),
             nn.ReLU(),
             nn.Linear(embed_dim, embed_dim),
         )
@@ -141,8 +135,6 @@ class InvariantSegHead(nn.Module):
         ]
         if self.position_encoding:
             u.append(self.canonical_positions(points, levels))
-        if self.handedness:
-            u.append(handedness_coordinates(points))
         emb = self.embed(torch.cat(u, dim=-1))  # (B, N, E)
         # Standardise over the points of each cloud: the invariant features share a large
         # common component (post-activation), which otherwise puts every point in one slot

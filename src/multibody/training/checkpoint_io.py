@@ -17,6 +17,7 @@ from hydra.utils import get_object
 from lightning.fabric.plugins.io.torch_io import TorchCheckpointIO
 from lightning.fabric.utilities.types import _PATH
 
+from multibody.export import is_retired
 from multibody.fileio import atomic_save
 
 
@@ -72,9 +73,11 @@ def config_differences(saved: Any, current: Any, prefix: str) -> list[str]:
     Nested dicts are compared key by key (a key present on one side only shows as missing);
     anything else by equality. A key that the saved node lacks but whose current value is
     the default of the node's ``_target_`` is no difference: an option added after the
-    checkpoint was written, left as the code it was written by behaved.
+    checkpoint was written, left as the code it was written by behaved. Nor is a saved
+    option since removed, at the value that left it off (``multibody.export.RETIRED_OPTIONS``).
     """
     if isinstance(saved, dict) and isinstance(current, dict):
+        saved = {key: value for key, value in saved.items() if not is_retired(saved, key)}
         defaults = target_defaults(current)
         return [
             line
