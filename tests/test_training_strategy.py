@@ -19,7 +19,6 @@ from multibody.training.losses import (
     motion_agreement_excess,
     neighbour_smoothness,
     rigid_merge_loss,
-    slot_usage_entropy,
 )
 from multibody.training.module import reverse_pair_index
 from multibody.training.schedules import sample_step_decay
@@ -323,33 +322,9 @@ def test_loss_defaults_are_the_configs():
     cfg = OmegaConf.load(conf)
     loss = UnsupervisedLoss()
     for key in ("seg_weight", "smooth_weight", "smooth_start_samples", "dynamic_form",
-                "rot_weight", "trans_weight", "rot_ce_weight", "usage_weight", "merge_weight",
+                "rot_weight", "trans_weight", "rot_ce_weight", "merge_weight",
                 "merge_scale"):
         assert getattr(loss, key) == cfg[key], key
-
-
-def test_slot_usage_entropy_enters_from_the_smoothness_start_even_without_smoothness():
-    """The usage term: the entropy of each cloud's slot marginal, which a merge of two slots
-    lowers; weighted into the total from ``smooth_start_samples`` on, whatever smooth_weight."""
-    pts, masks, rot, trans = two_part_scene()
-    split = torch.cat([masks[..., :1], masks[..., 1:] / 2, masks[..., 1:] / 2], dim=-1)
-    assert slot_usage_entropy(split) > slot_usage_entropy(masks) + 0.1
-    target = pts + rigid_flow(pts, masks, rot, trans)
-    out = {"masks1": masks, "masks2": masks, "rot": rot, "trans": trans,
-           "rot_logits": torch.zeros(1, 2, 60), "rot_candidates": rot[:, :, None]}  # fmt: skip
-    batch = {"pc1": pts, "pc2": target}
-    totals = {
-        (weight, samples): float(
-            UnsupervisedLoss(smooth_weight=0.0, smooth_start_samples=100, usage_weight=weight,
-                             smooth=SmoothnessConfig(knn=2, ball=2))(
-                batch, out, target - pts, (rot, trans), None, samples=samples)["loss"])
-        for weight in (0.0, 0.5) for samples in (0, 100)
-    }  # fmt: skip
-    assert totals[(0.5, 0)] == pytest.approx(totals[(0.0, 0)])
-    assert totals[(0.5, 100)] == pytest.approx(
-        totals[(0.0, 100)] + 0.5 * float(slot_usage_entropy(masks)))
-    with pytest.raises(ValueError, match="usage_weight"):
-        UnsupervisedLoss(usage_weight=-1.0)
 
 
 def three_slot_scene():

@@ -24,9 +24,6 @@ smooth:
 rot_weight: 1.0
 trans_weight: 1.0
 rot_ce_weight: 0.1
-# weight of the slot-usage entropy (multibody.training.losses.slot_usage_entropy), on from the
-# smoothness start: a pull towards fewer slots, which the dynamic loss leaves free
-usage_weight: 0.0
 # weight of the rigid merge term (multibody.training.losses.rigid_merge_loss), on from the
 # smoothness start: a pull to merge two slots when one's Kabsch motion explains the other's
 # points about as well as its own, which the dynamic loss leaves free (a rigid part in two slots)

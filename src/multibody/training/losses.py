@@ -175,16 +175,6 @@ def rotation_classification_loss(
     return (ce * mass).sum() / mass.sum().clamp_min(1e-8)
 
 
-def slot_usage_entropy(masks: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
-    """Mean entropy of each cloud's slot marginal: masks (B, N, S) -> scalar.
-
-    The dynamic loss does not care whether a rigid part fills one slot or two with the same
-    motion; the entropy of the marginal is concave, so it always falls when two slots merge.
-    """
-    usage = masks.mean(dim=1)
-    return -(usage * usage.clamp_min(eps).log()).sum(dim=-1).mean()
-
-
 def motion_agreement_excess(
     points: torch.Tensor,
     target: torch.Tensor,
@@ -235,15 +225,15 @@ class UnsupervisedLoss(nn.Module):
 
     total = seg_weight * l_seg(beta) + w_smooth * smoothness(masks1, masks2)
             + rot_weight * l_rot + trans_weight * l_trans + rot_ce_weight * l_ce
-            + usage_weight * usage + merge_weight * merge
+            + merge_weight * merge
 
     w_smooth is 0 until ``smooth_start_samples`` training samples have been seen (``samples``,
     from the module), then ``smooth_weight``: OGC's ``start_steps``, which its trainer counts
     in samples. A strong smoothness term on the near-uniform masks of an untrained network
     pulls them to the uniform saddle, where neither dynamic-loss form has a gradient, before
     the dynamic term can separate the parts (docs/findings.md). The defaults are
-    ``conf/model/loss/unsupervised.yaml``'s (OGC's recipe). The usage and merge terms
-    (:func:`slot_usage_entropy`, :func:`rigid_merge_loss`, off by default) start with it.
+    ``conf/model/loss/unsupervised.yaml``'s (OGC's recipe). The merge term
+    (:func:`rigid_merge_loss`, off by default) starts with it.
     """
 
     def __init__(
@@ -256,14 +246,12 @@ class UnsupervisedLoss(nn.Module):
         rot_ce_weight: float = 0.1,
         dynamic_form: str = "mixture",
         smooth_start_samples: int = 1000,
-        usage_weight: float = 0.0,
         merge_weight: float = 0.0,
         merge_scale: float = 0.03,
     ) -> None:
         super().__init__()
-        for name, value in (("usage_weight", usage_weight), ("merge_weight", merge_weight)):
-            if value < 0:
-                raise ValueError(f"loss.{name} must be >= 0, got {value}")
+        if merge_weight < 0:
+            raise ValueError(f"loss.merge_weight must be >= 0, got {merge_weight}")
         if merge_scale <= 0:
             raise ValueError(f"loss.merge_scale must be > 0, got {merge_scale}")
         if smooth_start_samples < 0:
@@ -282,7 +270,6 @@ class UnsupervisedLoss(nn.Module):
         self.rot_weight = rot_weight
         self.trans_weight = trans_weight
         self.rot_ce_weight = rot_ce_weight
-        self.usage_weight = usage_weight
         self.merge_weight = merge_weight
         self.merge_scale = merge_scale
 
@@ -323,26 +310,23 @@ class UnsupervisedLoss(nn.Module):
         rot, trans = motion_loss(out, rot_k, pc1, target, out["masks1"])
         ce = rotation_classification_loss(out["rot_logits"], rot_k, out["masks1"])
         smooth_weight = self.smoothness_weight(samples)
-        usage = 0.5 * (slot_usage_entropy(out["masks1"]) + slot_usage_entropy(out["masks2"]))
         started = self.smoothness_started(samples)
-        usage_weight = self.usage_weight if started else 0.0
         total = (
             self.seg_weight * seg
             + smooth_weight * smooth
-            + usage_weight * usage
             + self.rot_weight * rot
             + self.trans_weight * trans
             + self.rot_ce_weight * ce
         )
         terms = {"seg": seg, "smooth": smooth, "rot": rot, "trans": trans, "rot_ce": ce,
-                 "usage": usage, "smooth_weight": torch.tensor(smooth_weight)}  # fmt: skip
+                 "smooth_weight": torch.tensor(smooth_weight)}  # fmt: skip
         if merge is not None:
             total = total + (self.merge_weight if started else 0.0) * merge
             terms["merge"] = merge
         return {"loss": total, **terms}
 
     def smoothness_started(self, samples: int | None) -> bool:
-        """Whether the smoothness (and usage, merge) terms are on after ``samples`` training samples
+        """Whether the smoothness (and merge) terms are on after ``samples`` training samples
         (None: final)."""
         return samples is None or samples >= self.smooth_start_samples
 
