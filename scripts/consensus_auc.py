@@ -11,10 +11,11 @@ it ranks points the same way for every tau; the script prints the AUC of the res
 telling gross errors apart (0.5: no better than chance), and its median on both groups:
 
 - ``kabsch_min``: min over slots of the residual to the Kabsch fits of the flow under the
-  predicted masks (the motions l_seg uses; ``weighting=point`` with them);
+  predicted masks (the motions l_seg uses): a per-point weight, the agreement of the part
+  motion that explains the point's flow best;
 - ``kabsch_own``: the residual to the Kabsch fit of the point's own (argmax) slot;
 - ``head_min``, ``head_own``: the same with the motion head's rotations and translations
-  (``weighting=point`` and what the paper's per-slot beta gives the point's own slot);
+  (``head_own`` is what the paper's per-slot beta gives the point's own slot);
 - ``flow_local``: no motion at all, the distance of the point's flow from the coordinate-wise
   median flow of its ``--knn`` nearest points (itself included): a gross error is isolated,
   a part that no slot explains yet is not.

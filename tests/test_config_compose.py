@@ -88,10 +88,6 @@ def test_sweep_names_reach_the_callbacks(tmp_path):
     callbacks = {type(cb).__name__: cb for cb in instantiate_group(cfg.callbacks)}
     assert callbacks["OnlineFlowUpdate"].alpha == 0.5
     assert callbacks["ConsensusReweighting"].tau == 2
-    assert callbacks["ConsensusReweighting"].weighting == "slot"
-    cfg = compose_config(["callbacks.consensus_reweighting.weighting=point"], tmp_path)
-    callbacks = {type(cb).__name__: cb for cb in instantiate_group(cfg.callbacks)}
-    assert callbacks["ConsensusReweighting"].weighting == "point"
 
 
 def test_ablations_set_the_strategy(tmp_path):

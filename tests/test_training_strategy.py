@@ -115,32 +115,20 @@ def test_consensus_weights_change_the_loss():
     assert with_beta < without
 
 
-def test_point_consensus_weights_gross_flow_errors_only():
-    """weighting="point": a point in the wrong slot keeps its weight (the slot form drops it),
-    a point whose flow no part motion explains loses it in every slot."""
+def test_consensus_weights_each_slots_term_by_that_slots_own_motion():
+    """The paper's beta: a point's term in its own slot keeps its weight, its term in a slot
+    whose motion it does not share loses it, and a flow outlier loses it in every slot."""
     pts, masks, rot, trans = two_part_scene()
     target = pts + rigid_flow(pts, masks, rot, trans)
     target[0, 0] += torch.tensor([5.0, 0, 0])  # a flow outlier
-    wrong = masks.clone()
-    wrong[0, 1] = wrong[0, 1].flip(-1)  # point 1 sits in the slot whose motion it does not share
-    slot = ConsensusReweighting(tau=2.0, warmup_epochs=0)
-    point = ConsensusReweighting(tau=2.0, warmup_epochs=0, weighting="point")
-    slot.active = point.active = True
-    beta_slot, beta_point = slot(pts, target, rot, trans), point(pts, target, rot, trans)
-    assert beta_point.shape == beta_slot.shape == (1, 8, 2)
-    own = masks[0, 1].argmax()
-    assert beta_slot[0, 1, 1 - own] < 0.05
-    assert torch.allclose(beta_point[0, 1:], torch.ones(7, 2), atol=1e-5)
-    assert (beta_point[0, 0] < 0.05).all()
-    # so the misassigned point's term survives the point form and not the slot form
-    plain = dynamic_loss(pts, target, wrong, rot, trans)
-    outlier_free = dynamic_loss(pts[:, 1:], target[:, 1:], wrong[:, 1:], rot, trans)
-    assert dynamic_loss(pts, target, wrong, rot, trans, beta_point) == pytest.approx(
-        outlier_free.item() * 7 / 8, rel=1e-3)
-    assert dynamic_loss(pts, target, wrong, rot, trans, beta_slot) < 0.5 * outlier_free * 7 / 8
-    assert plain > outlier_free * 7 / 8
-    with pytest.raises(ValueError, match="weighting"):
-        ConsensusReweighting(tau=1.0, weighting="points")
+    consensus = ConsensusReweighting(tau=2.0, warmup_epochs=0)
+    consensus.active = True
+    beta = consensus(pts, target, rot, trans)
+    assert beta.shape == (1, 8, 2)
+    own = masks[0, 1:].argmax(-1, keepdim=True)
+    assert torch.allclose(beta[0, 1:].gather(-1, own), torch.ones(7, 1), atol=1e-5)
+    assert (beta[0, 1:].gather(-1, 1 - own) < 0.05).all()
+    assert (beta[0, 0] < 0.05).all()
 
 
 def test_consensus_inactive_during_warmup():

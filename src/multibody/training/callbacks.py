@@ -139,33 +139,20 @@ class OnlineFlowUpdate(L.Callback):
 class ConsensusReweighting(L.Callback):
     """beta^s_i = exp(-tau || R^s p_i + t^s - p'_i ||), from the motion head, weights l_seg.
 
-    ``weighting="slot"`` is the paper's eq. read literally: each slot's term of point i gets
-    that slot's own agreement. ``weighting="point"``: every slot's term of point i gets
-    exp(-tau min_s || R^s p_i + t^s - p'_i ||), the agreement of its flow with the part
-    motion that explains it best, so a point whose flow no part motion explains (a gross flow
-    error) loses weight, while a point that sits in the wrong slot keeps the gradient that
-    moves it out (the slot form down-weights exactly those: docs/findings.md, session 11).
-    Measured on the demo, the point form tested lower than the slot form (session 12).
-    It plugs itself into the module (``pl_module.consensus``); before ``warmup_epochs`` it
-    returns None (no reweighting), so an untrained motion head cannot zero the loss.
+    The paper's eq. read literally: each slot's term of point i gets that slot's own
+    agreement. It plugs itself into the module (``pl_module.consensus``); before
+    ``warmup_epochs`` it returns None (no reweighting), so an untrained motion head cannot
+    zero the loss.
     ``tau = None`` disables consensus (the ablation row without it).
     """
 
-    WEIGHTINGS = ("slot", "point")
-
-    def __init__(
-        self, tau: float | None = 1.0, warmup_epochs: int = 2, weighting: str = "slot"
-    ) -> None:
+    def __init__(self, tau: float | None = 1.0, warmup_epochs: int = 2) -> None:
         if tau is not None and not tau > 0:
             raise ValueError(f"model.tau must be > 0 (or null to disable consensus), got {tau}")
         if warmup_epochs < 0:
             raise ValueError(f"warmup_epochs must be >= 0, got {warmup_epochs}")
-        if weighting not in self.WEIGHTINGS:
-            raise ValueError(f"consensus weighting must be one of {self.WEIGHTINGS}, "
-                             f"got {weighting!r}")  # fmt: skip
         self.tau = tau
         self.warmup_epochs = warmup_epochs
-        self.weighting = weighting
         self.active = False
 
     def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
@@ -188,8 +175,6 @@ class ConsensusReweighting(L.Callback):
         """beta (B, N, S), detached, for points/target (B, N, 3) and motions (B, S, ...)."""
         with torch.no_grad():
             dist = part_residuals(points, target, rot, trans)  # (B, S, N)
-            if self.weighting == "point":
-                dist = dist.min(dim=1, keepdim=True).values.expand_as(dist)
             return torch.exp(-self.tau * dist).transpose(1, 2)
 
     def __call__(self, points, target, rot, trans) -> torch.Tensor | None:
