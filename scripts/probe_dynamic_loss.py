@@ -1,6 +1,7 @@
 """Diagnostic: optimise FREE per-point mask logits (no network) on the dynamic + smoothness
-loss of 30 training pairs, and score the masks it converges to. This separates what the
-objective prefers from what the network can learn.
+loss of 30 training pairs, and score the masks it converges to, on the cold-start and the
+ground-truth flow at two smoothness weights. This separates what the objective prefers from
+what the network can learn.
 
     .venv/bin/python scripts/probe_dynamic_loss.py [DATA_ROOT] [STEPS]
     # default data/articulated_small (written by `make data` or the demo run), 150 steps
@@ -33,7 +34,7 @@ smooth = SmoothnessConfig()  # the articulated/SAPIEN radii, as conf/dataset/art
 neighbours = smooth.neighbours(pc1)  # the points are fixed: search once
 
 
-def optimise(form: str, smooth_weight: float, flow: torch.Tensor, slots: int = 8) -> dict:
+def optimise(smooth_weight: float, flow: torch.Tensor, slots: int = 8) -> dict:
     torch.manual_seed(0)
     target = pc1 + flow
     logits = torch.randn(*pc1.shape[:2], slots).requires_grad_()
@@ -42,7 +43,7 @@ def optimise(form: str, smooth_weight: float, flow: torch.Tensor, slots: int = 8
         masks = logits.softmax(-1)
         with torch.no_grad():
             rot, trans = weighted_kabsch(pc1, target, masks.detach().transpose(1, 2))
-        seg = dynamic_loss(pc1, target, masks, rot, trans, form=form)
+        seg = dynamic_loss(pc1, target, masks, rot, trans)
         loss = 10.0 * seg + smooth_weight * smooth(pc1, masks, neighbours)
         opt.zero_grad()
         loss.backward()
@@ -54,13 +55,12 @@ def optimise(form: str, smooth_weight: float, flow: torch.Tensor, slots: int = 8
 
 t0 = time.time()
 print(f"{len(index)} training pairs of {root}, {steps} Adam steps (lr 0.05) on free logits")
-print("| flow | dynamic form | smooth weight | AP | PQ | mIoU | RI |")
-print("|---|---|---|---|---|---|---|")
+print("| flow | smooth weight | AP | PQ | mIoU | RI |")
+print("|---|---|---|---|---|---|")
 for flow_name, flow in (("cold-start (noisy)", noisy_flow), ("ground truth", gt_flow)):
-    for form in ("per_slot", "mixture"):
-        for weight in (0.01, 0.1):
-            r = optimise(form, weight, flow)
-            print(f"| {flow_name} | {form} | {weight} | "
-                  + " | ".join(f"{100 * r[k]:.1f}" for k in ("AP", "PQ", "mIoU", "RI")) + " |",
-                  flush=True)  # fmt: skip
+    for weight in (0.01, 0.1):
+        r = optimise(weight, flow)
+        print(f"| {flow_name} | {weight} | "
+              + " | ".join(f"{100 * r[k]:.1f}" for k in ("AP", "PQ", "mIoU", "RI")) + " |",
+              flush=True)  # fmt: skip
 print(f"wall {time.time() - t0:.0f} s")

@@ -230,29 +230,17 @@ def test_sample_step_decay_counts_the_samples_of_every_process(monkeypatch):
     assert opt.param_groups[0]["lr"] == pytest.approx(5e-4)
 
 
-def test_dynamic_loss_forms_mixture_and_per_slot():
-    """mixture: || sum_s m_s (T_s p - p') || per point; per_slot: sum_s m_s || T_s p - p' || / S.
-    By the triangle inequality S * per_slot >= mixture, with equality for hard masks."""
+def test_dynamic_loss_is_the_norm_of_the_mask_weighted_offsets():
+    """|| sum_s m_s (T_s p - p') || per point, averaged: soft masks mix the offsets before the
+    norm, so two equal halves of opposite offsets cancel."""
     pts, masks, rot, trans = two_part_scene()
     target = pts + rigid_flow(pts, masks, rot, trans) + 0.3
     soft = torch.full_like(masks, 0.5)
     offsets = [pts[0] @ rot[0, s].T + trans[0, s] - target[0] for s in range(2)]
     mixture = (0.5 * offsets[0] + 0.5 * offsets[1]).norm(dim=-1).mean()
-    per_slot = (0.5 * offsets[0].norm(dim=-1) + 0.5 * offsets[1].norm(dim=-1)).mean() / 2
-    assert dynamic_loss(pts, target, soft, rot, trans, form="mixture") == pytest.approx(
-        float(mixture), rel=1e-6
-    )
-    assert dynamic_loss(pts, target, soft, rot, trans, form="per_slot") == pytest.approx(
-        float(per_slot), rel=1e-6
-    )
-    assert 2 * per_slot > mixture
-    hard_mix = dynamic_loss(pts, target, masks, rot, trans, form="mixture")
-    hard_per_slot = dynamic_loss(pts, target, masks, rot, trans, form="per_slot")
-    assert float(hard_mix) == pytest.approx(2 * float(hard_per_slot), rel=1e-6)
-    with pytest.raises(ValueError, match="form"):
-        dynamic_loss(pts, target, masks, rot, trans, form="sum")
-    with pytest.raises(ValueError, match="dynamic_form"):
-        UnsupervisedLoss(dynamic_form="sum")
+    assert dynamic_loss(pts, target, soft, rot, trans) == pytest.approx(float(mixture), rel=1e-6)
+    norms_mixed_after = (0.5 * offsets[0].norm(dim=-1) + 0.5 * offsets[1].norm(dim=-1)).mean()
+    assert norms_mixed_after > mixture
 
 
 def test_reverse_pair_index_finds_each_pairs_reverse_within_its_scene():
@@ -309,9 +297,8 @@ def test_loss_defaults_are_the_configs():
     conf = Path(__file__).parents[1] / "conf" / "model" / "loss" / "unsupervised.yaml"
     cfg = OmegaConf.load(conf)
     loss = UnsupervisedLoss()
-    for key in ("seg_weight", "smooth_weight", "smooth_start_samples", "dynamic_form",
-                "rot_weight", "trans_weight", "rot_ce_weight", "merge_weight",
-                "merge_scale"):
+    for key in ("seg_weight", "smooth_weight", "smooth_start_samples", "rot_weight",
+                "trans_weight", "rot_ce_weight", "merge_weight", "merge_scale"):
         assert getattr(loss, key) == cfg[key], key
 
 

@@ -2,11 +2,9 @@
 # 0.1 x OGC smoothness + motion-head terms (rotation vs Kabsch, part-level distance, and a
 # classification term over the 60 candidate rotations).
 _target_: multibody.training.UnsupervisedLoss
+# l_seg is OGC's dynamic loss || sum_s M_s (T_s p - p') || (what the authors' release calls;
+# multibody.training.losses.dynamic_loss)
 seg_weight: 10.0
-# mixture: OGC's || sum_s M_s (T_s p - p') || (what the authors' release calls); per_slot: the
-# paper's eq. 8 read literally, sum_s || M_s (T_s p - p') ||. With OGC's smoothness weight and
-# start below, mixture trains best (demo: docs/findings.md)
-dynamic_form: mixture
 # OGC's weight; the term is off for the first smooth_start_samples training samples (OGC's
 # start_steps, which its trainer counts in samples: 1000 on SAPIEN), so that it cannot pull
 # the near-uniform masks of the untrained network to the uniform saddle (from step 0, 0.1

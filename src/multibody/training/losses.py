@@ -20,8 +20,6 @@ from multibody.geometry.rotations import apply_rigid, part_residuals
 from multibody.geometry.sampling import gather_points, knn
 from multibody.geometry.so3 import icosahedral_group, nearest_anchor
 
-_DYNAMIC_FORMS = ("mixture", "per_slot")
-
 
 def dynamic_loss(
     points: torch.Tensor,
@@ -30,28 +28,22 @@ def dynamic_loss(
     rot: torch.Tensor,
     trans: torch.Tensor,
     beta: torch.Tensor | None = None,
-    form: str = "per_slot",
 ) -> torch.Tensor:
     """l_seg, the dynamic loss: how well the part motions, mixed by the masks, explain the flow.
 
     points, target: (B, N, 3) with target = p + flow; masks, beta: (B, N, S); rot, trans: the
     Kabsch motions (treated as constants, as OGC and the authors do), so only masks get gradient.
 
-    ``form="mixture"`` (OGC's DynamicLoss, which the authors' release calls):
-    1/N sum_i || sum_s beta_is M_is (T_s p_i - p'_i) ||. ``form="per_slot"`` (the paper's eq. 8
-    read literally): 1/(N S) sum_i sum_s || beta_is M_is (p'_i - T_s p_i) ||. The per-slot form
-    is linear in the masks, so its optimum is a hard assignment to the best-fitting slot;
-    scripts/probe_dynamic_loss.py compares what the two prefer (docs/findings.md).
+    OGC's DynamicLoss, which the authors' release calls:
+    1/N sum_i || sum_s beta_is M_is (T_s p_i - p'_i) ||. (The paper's eq. 8 read literally sums
+    the norms per slot instead; on the cold-start flow its optimum segments worse:
+    docs/options.md.)
     """
-    if form not in _DYNAMIC_FORMS:
-        raise ValueError(f"dynamic loss form must be one of {_DYNAMIC_FORMS}, got {form!r}")
     weight = masks.transpose(1, 2)  # (B, S, N)
     if beta is not None:
         weight = weight * beta.transpose(1, 2)
     with torch.no_grad():
         offsets = apply_rigid(points, rot, trans) - target.unsqueeze(1)  # (B, S, N, 3)
-    if form == "per_slot":
-        return (weight * offsets.norm(dim=-1)).mean()
     return (weight.unsqueeze(-1) * offsets).sum(dim=1).norm(dim=-1).mean()
 
 
@@ -230,7 +222,7 @@ class UnsupervisedLoss(nn.Module):
     w_smooth is 0 until ``smooth_start_samples`` training samples have been seen (``samples``,
     from the module), then ``smooth_weight``: OGC's ``start_steps``, which its trainer counts
     in samples. A strong smoothness term on the near-uniform masks of an untrained network
-    pulls them to the uniform saddle, where neither dynamic-loss form has a gradient, before
+    pulls them to the uniform saddle, where the dynamic loss has no gradient, before
     the dynamic term can separate the parts (docs/findings.md). The defaults are
     ``conf/model/loss/unsupervised.yaml``'s (OGC's recipe). The merge term
     (:func:`rigid_merge_loss`, off by default) starts with it.
@@ -244,7 +236,6 @@ class UnsupervisedLoss(nn.Module):
         rot_weight: float = 1.0,
         trans_weight: float = 1.0,
         rot_ce_weight: float = 0.1,
-        dynamic_form: str = "mixture",
         smooth_start_samples: int = 1000,
         merge_weight: float = 0.0,
         merge_scale: float = 0.03,
@@ -258,11 +249,6 @@ class UnsupervisedLoss(nn.Module):
             raise ValueError(
                 f"loss.smooth_start_samples must be >= 0, got {smooth_start_samples}"
             )
-        if dynamic_form not in _DYNAMIC_FORMS:
-            raise ValueError(
-                f"loss.dynamic_form must be one of {_DYNAMIC_FORMS}, got {dynamic_form!r}"
-            )
-        self.dynamic_form = dynamic_form
         self.seg_weight = seg_weight
         self.smooth_weight = smooth_weight
         self.smooth_start_samples = smooth_start_samples
@@ -293,7 +279,7 @@ class UnsupervisedLoss(nn.Module):
         pc1, pc2 = batch["pc1"], batch["pc2"]
         target = pc1 + flow
         rot_k, trans_k = kabsch
-        seg = dynamic_loss(pc1, target, out["masks1"], rot_k, trans_k, beta, self.dynamic_form)
+        seg = dynamic_loss(pc1, target, out["masks1"], rot_k, trans_k, beta)
         # the merge term's residuals cost as much as the dynamic loss's: only when it is on
         merging = self.merge_weight > 0
         merge = rigid_merge_loss(pc1, target, out["masks1"], rot_k, trans_k,
@@ -303,7 +289,7 @@ class UnsupervisedLoss(nn.Module):
             points2 = pc2[rows]
             frame2_inputs = (points2, points2 + frame2["flow"], out["masks2"][rows],
                              *frame2["kabsch"])  # fmt: skip
-            seg = 0.5 * (seg + dynamic_loss(*frame2_inputs, frame2["beta"], self.dynamic_form))
+            seg = 0.5 * (seg + dynamic_loss(*frame2_inputs, frame2["beta"]))
             if merging:
                 merge = 0.5 * (merge + rigid_merge_loss(*frame2_inputs, self.merge_scale))
         smooth = 0.5 * (self.smooth(pc1, out["masks1"]) + self.smooth(pc2, out["masks2"]))
