@@ -51,10 +51,10 @@ def test_online_update_formula_on_hand_built_case():
     old = torch.full_like(pts, 0.5)
     rigid = rigid_flow(pts, masks, rot, trans)
     for alpha in (0.0, 0.3, 0.9, 1.0):
-        new = OnlineFlowUpdate.updated_flow(old, pts, masks, rot, trans, alpha, hard=True)
+        new = OnlineFlowUpdate.updated_flow(old, pts, masks, rot, trans, alpha)
         assert torch.allclose(new, alpha * old + (1 - alpha) * rigid, atol=1e-6)
     # alpha = 0.5 by hand for the first point: 0.5 * 0.5 + 0.5 * 1.0 in x, 0.25 elsewhere
-    new = OnlineFlowUpdate.updated_flow(old, pts, masks, rot, trans, 0.5, hard=True)
+    new = OnlineFlowUpdate.updated_flow(old, pts, masks, rot, trans, 0.5)
     assert torch.allclose(new[0, 0], torch.tensor([0.75, 0.25, 0.25]))
 
 
@@ -64,6 +64,9 @@ def test_hard_assignment_uses_argmax_part():
     hard = rigid_flow(pts, soft, rot, trans, hard=True)
     assert torch.allclose(hard, rigid_flow(pts, masks, rot, trans), atol=1e-6)
     assert not torch.allclose(rigid_flow(pts, soft, rot, trans), hard, atol=1e-3)
+    # the online update moves each point with its argmax part, not the soft mix
+    updated = OnlineFlowUpdate.updated_flow(torch.zeros_like(pts), pts, soft, rot, trans, 0.0)
+    assert torch.allclose(updated, hard, atol=1e-6)
 
 
 @pytest.mark.parametrize("bad", [-0.1, 1.5])

@@ -3,4 +3,3 @@ online_flow_update:
   _target_: multibody.training.callbacks.OnlineFlowUpdate
   alpha: ${model.alpha}
   start_epoch: 1
-  assignment: hard

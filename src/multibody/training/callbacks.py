@@ -82,22 +82,18 @@ class OnlineFlowUpdate(L.Callback):
     """After each training step: d_kl <- alpha d_kl + (1 - alpha) (U_s T^s o (M^s P_k) - P_k).
 
     ``alpha`` weights the OLD flow: 1 never updates (past flow only), 0 keeps only the current
-    estimate. T^s are the step's Kabsch motions, M the predicted masks of frame k (``hard``:
-    each point moves with its argmax part, the union of the paper's eq. 6; ``soft``: the
-    mask-weighted mix). Updates start at ``start_epoch`` so that the first pass sees the
-    cold-start flow unchanged.
+    estimate. T^s are the step's Kabsch motions, M the predicted masks of frame k: each point
+    moves with its argmax part, the union of the paper's eq. 6. Updates start at
+    ``start_epoch`` so that the first pass sees the cold-start flow unchanged.
     """
 
-    def __init__(self, alpha: float = 0.9, start_epoch: int = 0, assignment: str = "hard") -> None:
+    def __init__(self, alpha: float = 0.9, start_epoch: int = 0) -> None:
         if not 0.0 <= alpha <= 1.0:
             raise ValueError(f"model.alpha must be in [0, 1] (weight of the old flow), got {alpha}")
-        if assignment not in ("hard", "soft"):
-            raise ValueError(f"assignment must be 'hard' or 'soft', got {assignment!r}")
         if start_epoch < 0:
             raise ValueError(f"start_epoch must be >= 0, got {start_epoch}")
         self.alpha = alpha
         self.start_epoch = start_epoch
-        self.hard = assignment == "hard"
 
     @staticmethod
     def updated_flow(
@@ -107,10 +103,9 @@ class OnlineFlowUpdate(L.Callback):
         rot: torch.Tensor,
         trans: torch.Tensor,
         alpha: float,
-        hard: bool,
     ) -> torch.Tensor:
         """The update rule on tensors: flow, points (B, N, 3), masks (B, N, S), motions."""
-        return alpha * flow + (1 - alpha) * rigid_flow(points, masks, rot, trans, hard=hard)
+        return alpha * flow + (1 - alpha) * rigid_flow(points, masks, rot, trans, hard=True)
 
     def on_train_batch_end(
         self,
@@ -126,9 +121,8 @@ class OnlineFlowUpdate(L.Callback):
         if not isinstance(outputs, dict) or "kabsch" not in outputs:
             return
         rot, trans = outputs["kabsch"]
-        new = self.updated_flow(
-            outputs["flow"], batch["pc1"], outputs["masks1"], rot, trans, self.alpha, self.hard
-        )
+        new = self.updated_flow(outputs["flow"], batch["pc1"], outputs["masks1"], rot, trans,
+                                self.alpha)  # fmt: skip
         memory.write(batch["pair_index"], new.detach(), batch["aug_rot"])
         # monitoring only: how far the memory drifts from the true flow (never in the loss)
         epe = (new - batch["flow"]).norm(dim=-1).mean()
