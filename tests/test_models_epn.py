@@ -82,12 +82,11 @@ def test_symmetric_kernel_fast_path_matches_rotated_kernel_path():
 
 def test_kernel_layouts():
     anchors = anchors_for(60)
-    for layout, size in (("ico13", 13), ("ico33", 33)):
-        k = kernel_points(layout)
-        assert k.shape == (size, 3) and float(k[0].norm()) == 0
-        assert torch.allclose(k[1:].norm(dim=-1), torch.ones(size - 1), atol=1e-6)
-        perm = kernel_permutation(k, anchors)
-        assert perm is not None and (perm.sort(dim=1).values == torch.arange(size)).all()
+    k = kernel_points("ico13")
+    assert k.shape == (13, 3) and float(k[0].norm()) == 0
+    assert torch.allclose(k[1:].norm(dim=-1), torch.ones(12), atol=1e-6)
+    perm = kernel_permutation(k, anchors)
+    assert perm is not None and (perm.sort(dim=1).values == torch.arange(13)).all()
     assert kernel_permutation(kernel_points("epn24"), anchors) is None
     with pytest.raises(ValueError, match="kernel_layout"):
         kernel_points("cube")

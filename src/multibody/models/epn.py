@@ -17,9 +17,9 @@ layer exactly equivariant: rotating the input by anchor g permutes the anchor ax
 Speed (the dense plan of ``EPN.md`` section 9, made cheaper):
 - Kernel weights depend only on (centers, radius), so they are computed once per level and
   shared by the stride-1 layers there.
-- When the kernel point set is closed under the group (the ``ico13``/``ico33`` layouts:
-  origin plus icosahedron vertices / face centres), rotating the kernel by R_a only permutes
-  its points: ``R_a k_j = k_{perm[a, j]}``. The weights then need no anchor axis, and the
+- When the kernel point set is closed under the group (the ``ico13`` layout: origin plus
+  icosahedron vertices), rotating the kernel by R_a only permutes its points:
+  ``R_a k_j = k_{perm[a, j]}``. The weights then need no anchor axis, and the
   neighbour aggregation of all anchors and channels is a single matmul per center,
   ``(K, nn) @ (nn, A*C)``, followed by a per-anchor permutation of the kernel axis. The
   general path (EPN's own non-symmetric 24-point kernel) rotates the kernel explicitly.
@@ -75,8 +75,8 @@ _EPN24 = (
     (-.2005, -.3558, .9158), (.8413, .4655, -.2484),
 )  # fmt: skip
 # Group orbits used as kernel shells: rotation angle (degrees) of the elements whose axes
-# (both signs) form the orbit. 72 -> 12 icosahedron vertices, 120 -> 20 face centres.
-_LAYOUT_AXES = {"ico13": (72,), "ico33": (72, 120), "epn24": ()}
+# (both signs) form the orbit. 72 -> 12 icosahedron vertices.
+_LAYOUT_AXES = {"ico13": (72,), "epn24": ()}
 _MATCH_TOL = 1e-4
 
 
@@ -96,8 +96,8 @@ def _rotation_axes(angle_deg: float) -> torch.Tensor:
 def kernel_points(layout: str) -> torch.Tensor:
     """Unit-scale kernel points (outer shell at norm 1), the origin first.
 
-    layout: ``ico13`` (origin + 12 icosahedron vertices of the anchor group), ``ico33`` (+ its
-    20 face centres), ``epn24`` (EPN's kpsphere24, not closed under the group). -> (K, 3)
+    layout: ``ico13`` (origin + 12 icosahedron vertices of the anchor group), ``epn24`` (EPN's
+    kpsphere24, not closed under the group). -> (K, 3)
     """
     if layout not in _LAYOUT_AXES:
         raise ValueError(f"kernel_layout must be one of {sorted(_LAYOUT_AXES)}, got {layout!r}")
