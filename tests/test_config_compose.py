@@ -28,7 +28,6 @@ REQUIRED_MODELS = {
     "abl_point_inv",
     "abl_flow_current",
     "abl_flow_both",
-    "ogc_style",
     "dbscan",
     "ward",
     "ssc",

@@ -35,7 +35,7 @@ def test_table_and_csv_from_fake_runs(tmp_path):
         make_run(tmp_path, "a", {**BASE, "AP": 0.60}, "ours_unsup", "sapien", 1),
         make_run(tmp_path, "b", {**BASE, "AP": 0.64}, "ours_unsup", "sapien", 2),
         make_run(tmp_path, "c", {**BASE, "AP": 0.063, "EPE3D": 0.02}, "dbscan", "sapien", 1),
-        make_run(tmp_path, "d", {k: v for k, v in BASE.items() if k != "EPE3D"}, "ogc_style",
+        make_run(tmp_path, "d", {k: v for k, v in BASE.items() if k != "EPE3D"}, "abl_no_se3",
                  "ogcdr", 1),
     ]
     out, table = tmp_path / "docs" / "t.md", tmp_path / "t.csv"
@@ -49,9 +49,9 @@ def test_table_and_csv_from_fake_runs(tmp_path):
     assert ours.startswith("| ours_unsup | 2 | 62.0 ± 2.8 | 50.0 ± 0.0 |")
     assert ours.endswith("| 0.0123 ± 0.0000 |")
     assert "| dbscan | 1 | 6.3 | 50.0 |" in text and text.count("0.0200 |") == 1
-    assert next(line for line in lines if line.startswith("| ogc_style")).endswith("| - |")
+    assert next(line for line in lines if line.startswith("| abl_no_se3")).endswith("| - |")
     rows = list(csv.DictReader(table.open()))
-    assert [r["model"] for r in rows] == ["ours_unsup", "dbscan", "ogc_style"]
+    assert [r["model"] for r in rows] == ["ours_unsup", "dbscan", "abl_no_se3"]
     assert float(rows[0]["AP_mean"]) == pytest.approx(0.62)
     assert rows[2]["EPE3D_mean"] == ""
 

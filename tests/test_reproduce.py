@@ -141,8 +141,11 @@ def test_plan_shares_runs_orders_evals_after_training_and_seeds_main_rows(tmp_pa
     for i, job in enumerate(jobs):
         if job.checkpoint_of is not None:
             assert trained[job.checkpoint_of] < i, f"{job.row} runs before its training run"
-    seeds = {j.seed for j in plan["table2"] if j.row == "ogc_style"}
-    assert seeds == {10, 11, 12}
+    ogc = [j for j in plan["table2"] if j.row == "ogc_style"]
+    assert {j.seed for j in ogc} == {10, 11, 12}
+    # a row named otherwise than its model config: OGC's recipe is ablation row 1's config
+    assert all("model=abl_no_se3" in j.overrides for j in ogc)
+    assert all(j.run_dir.parent.name == "ogc_style" for j in ogc)
     # each budget key once per command, the dataset's and then the group's entry winning
     budget = {o.split("=")[0]: o for o in cfg.overrides.train}
     for job in (j for j in jobs if j.kind == "train"):

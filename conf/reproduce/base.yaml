@@ -43,6 +43,9 @@ baselines: [dbscan, ward, ssc, trajaffn]
 table2:
   dataset: articulated
   models: [ours_unsup, ours_sup, ogc_style]
+  # the model config of a row named otherwise: OGC's recipe (non-equivariant backbone, fixed
+  # cold-start flow, no consensus) is Table 1's first ablation row
+  configs: {ogc_style: abl_no_se3}
 
 # Table 1 analogue: the ablation rows, as in the paper's order (row 6 is the full model)
 table1:

@@ -448,7 +448,8 @@ class Writer:
         self.data_line(g.dataset)
         self.add(*dataset_table(self.cfg, self.res, g.dataset, g.models), "",
                  "The paper's AP of `ogc_style` is OGC's own (Table 2); ours is the OGC-style "
-                 "recipe (non-equivariant backbone, fixed cold-start flow, no consensus).", "")
+                 "recipe (non-equivariant backbone, fixed cold-start flow, no consensus: "
+                 "`model=abl_no_se3`, Table 1's first row).", "")
         self.pr_figure(g.dataset, g.models)
         runs = {m: job.run_dir for m in g.models if (job := self.res.first(g.dataset, m))}
         if runs:

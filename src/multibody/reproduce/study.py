@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 import shlex
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -223,14 +223,18 @@ class Planner:
         return Job("eval", dataset, model, seed, tuple(overrides),
                    self.run_dir(dataset, model, seed))
 
-    def trained_rows(self, dataset: str, models: Iterable[str], seeds: int) -> list[Job]:
-        return [self.train(dataset, m, s, [f"model={m}"])
-                for m in models for s in seeds_of(self.cfg, seeds)]
+    def trained_rows(self, dataset: str, rows: Iterable[str], seeds: int,
+                     configs: Mapping[str, str] | None = None) -> list[Job]:
+        """``seeds`` training runs of each row, with the model config of its name or, for a
+        row in ``configs`` (row -> model config), that one."""
+        configs = configs or {}
+        return [self.train(dataset, r, s, [f"model={configs.get(r, r)}"])
+                for r in rows for s in seeds_of(self.cfg, seeds)]
 
     # ---------------------------------------------------------------------------- groups
     def table2(self, seeds: int) -> list[Job]:
         g = self.cfg.table2
-        return [*self.trained_rows(g.dataset, g.models, seeds),
+        return [*self.trained_rows(g.dataset, g.models, seeds, g.get("configs")),
                 *(self.baseline(g.dataset, b) for b in self.cfg.baselines)]
 
     def table1(self) -> list[Job]:
