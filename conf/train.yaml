@@ -37,5 +37,5 @@ ckpt_path: null
 metrics:
   ogc_confidence_indexing: false
   ogc_pair_label_compression: false
-# the metric that checkpointing, early stopping and sweeps optimise
+# the metric that checkpointing and sweeps optimise
 optimized_metric: val/AP

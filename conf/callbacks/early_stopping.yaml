@@ -1,5 +1,0 @@
-early_stopping:
-  _target_: lightning.pytorch.callbacks.EarlyStopping
-  monitor: ${optimized_metric}
-  mode: max
-  patience: 10
