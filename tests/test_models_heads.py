@@ -18,10 +18,11 @@ GROUP_ELEMENTS = (3, 17, 42)
 SHIFT = torch.tensor([0.4, -0.9, 1.7], dtype=torch.float64)
 
 
-def _net(invariance="point"):
+def _net(invariance="point", position_encoding=False):
     torch.manual_seed(0)
     bb = EPNBackbone(0.3, LAYERS)
-    seg = InvariantSegHead(bb.level_dims, 4, invariance=invariance, embed_dim=16, ffn_dim=32)
+    seg = InvariantSegHead(bb.level_dims, 4, invariance=invariance, embed_dim=16, ffn_dim=32,
+                           position_encoding=position_encoding)
     motion = EquivariantMotionHead(bb.out_dim, proj_dim=8, hidden_dim=16)
     return MultibodyNet(bb, seg, motion).double()
 
@@ -37,9 +38,10 @@ def _random_rotation(seed):
     return q * torch.det(q).sign()
 
 
-@pytest.mark.parametrize("invariance", ["point", "global"])
-def test_masks_invariant_to_group_rotations_and_translations(invariance):
-    net = _net(invariance)
+@pytest.mark.parametrize(("invariance", "position_encoding"),
+                         [("point", False), ("global", False), ("point", True)])
+def test_masks_invariant_to_group_rotations_and_translations(invariance, position_encoding):
+    net = _net(invariance, position_encoding)
     pc1, pc2 = _clouds()
     out = net(pc1, pc2)
     assert torch.allclose(out["masks1"].sum(-1), torch.ones(2, 128, dtype=torch.float64))

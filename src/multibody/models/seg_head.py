@@ -33,7 +33,8 @@ class InvariantSegHead(nn.Module):
         num_anchors: A of the backbone features (60, or 1 for a non-equivariant backbone).
         num_slots: S; embed_dim, decoder_layers, num_heads, ffn_dim, dropout: the decoder.
         temperature: of the cosine softmax (OGC: 0.05).
-        position_encoding: append each point's position in a cloud-level canonical frame.
+        position_encoding: append each point's position in a cloud-level canonical frame
+            (off, as in every config: it lets the head memorise the training layouts).
     Input points (B, N, 3) and levels [(xyz (B, P, 3), feats (B, P, A, C))] -> (B, N, S).
     """
 
@@ -50,7 +51,7 @@ class InvariantSegHead(nn.Module):
         dropout: float = 0.0,
         temperature: float = 0.05,
         norm_eps: float = 1e-5,
-        position_encoding: bool = True,
+        position_encoding: bool = False,
     ) -> None:
         super().__init__()
         if invariance not in _INVARIANCE:

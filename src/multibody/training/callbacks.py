@@ -87,7 +87,7 @@ class OnlineFlowUpdate(L.Callback):
     ``start_epoch`` so that the first pass sees the cold-start flow unchanged.
     """
 
-    def __init__(self, alpha: float = 0.9, start_epoch: int = 0) -> None:
+    def __init__(self, alpha: float = 0.9, start_epoch: int = 1) -> None:
         if not 0.0 <= alpha <= 1.0:
             raise ValueError(f"model.alpha must be in [0, 1] (weight of the old flow), got {alpha}")
         if start_epoch < 0:
