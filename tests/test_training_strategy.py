@@ -19,7 +19,6 @@ from multibody.training.losses import (
     motion_agreement_excess,
     neighbour_smoothness,
     rigid_merge_loss,
-    slot_usage_entropy,
 )
 from multibody.training.module import reverse_pair_index
 from multibody.training.schedules import sample_step_decay
@@ -52,10 +51,10 @@ def test_online_update_formula_on_hand_built_case():
     old = torch.full_like(pts, 0.5)
     rigid = rigid_flow(pts, masks, rot, trans)
     for alpha in (0.0, 0.3, 0.9, 1.0):
-        new = OnlineFlowUpdate.updated_flow(old, pts, masks, rot, trans, alpha, hard=True)
+        new = OnlineFlowUpdate.updated_flow(old, pts, masks, rot, trans, alpha)
         assert torch.allclose(new, alpha * old + (1 - alpha) * rigid, atol=1e-6)
     # alpha = 0.5 by hand for the first point: 0.5 * 0.5 + 0.5 * 1.0 in x, 0.25 elsewhere
-    new = OnlineFlowUpdate.updated_flow(old, pts, masks, rot, trans, 0.5, hard=True)
+    new = OnlineFlowUpdate.updated_flow(old, pts, masks, rot, trans, 0.5)
     assert torch.allclose(new[0, 0], torch.tensor([0.75, 0.25, 0.25]))
 
 
@@ -65,6 +64,9 @@ def test_hard_assignment_uses_argmax_part():
     hard = rigid_flow(pts, soft, rot, trans, hard=True)
     assert torch.allclose(hard, rigid_flow(pts, masks, rot, trans), atol=1e-6)
     assert not torch.allclose(rigid_flow(pts, soft, rot, trans), hard, atol=1e-3)
+    # the online update moves each point with its argmax part, not the soft mix
+    updated = OnlineFlowUpdate.updated_flow(torch.zeros_like(pts), pts, soft, rot, trans, 0.0)
+    assert torch.allclose(updated, hard, atol=1e-6)
 
 
 @pytest.mark.parametrize("bad", [-0.1, 1.5])
@@ -116,32 +118,20 @@ def test_consensus_weights_change_the_loss():
     assert with_beta < without
 
 
-def test_point_consensus_weights_gross_flow_errors_only():
-    """weighting="point": a point in the wrong slot keeps its weight (the slot form drops it),
-    a point whose flow no part motion explains loses it in every slot."""
+def test_consensus_weights_each_slots_term_by_that_slots_own_motion():
+    """The paper's beta: a point's term in its own slot keeps its weight, its term in a slot
+    whose motion it does not share loses it, and a flow outlier loses it in every slot."""
     pts, masks, rot, trans = two_part_scene()
     target = pts + rigid_flow(pts, masks, rot, trans)
     target[0, 0] += torch.tensor([5.0, 0, 0])  # a flow outlier
-    wrong = masks.clone()
-    wrong[0, 1] = wrong[0, 1].flip(-1)  # point 1 sits in the slot whose motion it does not share
-    slot = ConsensusReweighting(tau=2.0, warmup_epochs=0)
-    point = ConsensusReweighting(tau=2.0, warmup_epochs=0, weighting="point")
-    slot.active = point.active = True
-    beta_slot, beta_point = slot(pts, target, rot, trans), point(pts, target, rot, trans)
-    assert beta_point.shape == beta_slot.shape == (1, 8, 2)
-    own = masks[0, 1].argmax()
-    assert beta_slot[0, 1, 1 - own] < 0.05
-    assert torch.allclose(beta_point[0, 1:], torch.ones(7, 2), atol=1e-5)
-    assert (beta_point[0, 0] < 0.05).all()
-    # so the misassigned point's term survives the point form and not the slot form
-    plain = dynamic_loss(pts, target, wrong, rot, trans)
-    outlier_free = dynamic_loss(pts[:, 1:], target[:, 1:], wrong[:, 1:], rot, trans)
-    assert dynamic_loss(pts, target, wrong, rot, trans, beta_point) == pytest.approx(
-        outlier_free.item() * 7 / 8, rel=1e-3)
-    assert dynamic_loss(pts, target, wrong, rot, trans, beta_slot) < 0.5 * outlier_free * 7 / 8
-    assert plain > outlier_free * 7 / 8
-    with pytest.raises(ValueError, match="weighting"):
-        ConsensusReweighting(tau=1.0, weighting="points")
+    consensus = ConsensusReweighting(tau=2.0, warmup_epochs=0)
+    consensus.active = True
+    beta = consensus(pts, target, rot, trans)
+    assert beta.shape == (1, 8, 2)
+    own = masks[0, 1:].argmax(-1, keepdim=True)
+    assert torch.allclose(beta[0, 1:].gather(-1, own), torch.ones(7, 1), atol=1e-5)
+    assert (beta[0, 1:].gather(-1, 1 - own) < 0.05).all()
+    assert (beta[0, 0] < 0.05).all()
 
 
 def test_consensus_inactive_during_warmup():
@@ -243,29 +233,17 @@ def test_sample_step_decay_counts_the_samples_of_every_process(monkeypatch):
     assert opt.param_groups[0]["lr"] == pytest.approx(5e-4)
 
 
-def test_dynamic_loss_forms_mixture_and_per_slot():
-    """mixture: || sum_s m_s (T_s p - p') || per point; per_slot: sum_s m_s || T_s p - p' || / S.
-    By the triangle inequality S * per_slot >= mixture, with equality for hard masks."""
+def test_dynamic_loss_is_the_norm_of_the_mask_weighted_offsets():
+    """|| sum_s m_s (T_s p - p') || per point, averaged: soft masks mix the offsets before the
+    norm, so two equal halves of opposite offsets cancel."""
     pts, masks, rot, trans = two_part_scene()
     target = pts + rigid_flow(pts, masks, rot, trans) + 0.3
     soft = torch.full_like(masks, 0.5)
     offsets = [pts[0] @ rot[0, s].T + trans[0, s] - target[0] for s in range(2)]
     mixture = (0.5 * offsets[0] + 0.5 * offsets[1]).norm(dim=-1).mean()
-    per_slot = (0.5 * offsets[0].norm(dim=-1) + 0.5 * offsets[1].norm(dim=-1)).mean() / 2
-    assert dynamic_loss(pts, target, soft, rot, trans, form="mixture") == pytest.approx(
-        float(mixture), rel=1e-6
-    )
-    assert dynamic_loss(pts, target, soft, rot, trans, form="per_slot") == pytest.approx(
-        float(per_slot), rel=1e-6
-    )
-    assert 2 * per_slot > mixture
-    hard_mix = dynamic_loss(pts, target, masks, rot, trans, form="mixture")
-    hard_per_slot = dynamic_loss(pts, target, masks, rot, trans, form="per_slot")
-    assert float(hard_mix) == pytest.approx(2 * float(hard_per_slot), rel=1e-6)
-    with pytest.raises(ValueError, match="form"):
-        dynamic_loss(pts, target, masks, rot, trans, form="sum")
-    with pytest.raises(ValueError, match="dynamic_form"):
-        UnsupervisedLoss(dynamic_form="sum")
+    assert dynamic_loss(pts, target, soft, rot, trans) == pytest.approx(float(mixture), rel=1e-6)
+    norms_mixed_after = (0.5 * offsets[0].norm(dim=-1) + 0.5 * offsets[1].norm(dim=-1)).mean()
+    assert norms_mixed_after > mixture
 
 
 def test_reverse_pair_index_finds_each_pairs_reverse_within_its_scene():
@@ -322,34 +300,9 @@ def test_loss_defaults_are_the_configs():
     conf = Path(__file__).parents[1] / "conf" / "model" / "loss" / "unsupervised.yaml"
     cfg = OmegaConf.load(conf)
     loss = UnsupervisedLoss()
-    for key in ("seg_weight", "smooth_weight", "smooth_start_samples", "dynamic_form",
-                "rot_weight", "trans_weight", "rot_ce_weight", "usage_weight", "merge_weight",
-                "merge_scale"):
+    for key in ("seg_weight", "smooth_weight", "smooth_start_samples", "rot_weight",
+                "trans_weight", "rot_ce_weight", "merge_weight", "merge_scale"):
         assert getattr(loss, key) == cfg[key], key
-
-
-def test_slot_usage_entropy_enters_from_the_smoothness_start_even_without_smoothness():
-    """The usage term: the entropy of each cloud's slot marginal, which a merge of two slots
-    lowers; weighted into the total from ``smooth_start_samples`` on, whatever smooth_weight."""
-    pts, masks, rot, trans = two_part_scene()
-    split = torch.cat([masks[..., :1], masks[..., 1:] / 2, masks[..., 1:] / 2], dim=-1)
-    assert slot_usage_entropy(split) > slot_usage_entropy(masks) + 0.1
-    target = pts + rigid_flow(pts, masks, rot, trans)
-    out = {"masks1": masks, "masks2": masks, "rot": rot, "trans": trans,
-           "rot_logits": torch.zeros(1, 2, 60), "rot_candidates": rot[:, :, None]}  # fmt: skip
-    batch = {"pc1": pts, "pc2": target}
-    totals = {
-        (weight, samples): float(
-            UnsupervisedLoss(smooth_weight=0.0, smooth_start_samples=100, usage_weight=weight,
-                             smooth=SmoothnessConfig(knn=2, ball=2))(
-                batch, out, target - pts, (rot, trans), None, samples=samples)["loss"])
-        for weight in (0.0, 0.5) for samples in (0, 100)
-    }  # fmt: skip
-    assert totals[(0.5, 0)] == pytest.approx(totals[(0.0, 0)])
-    assert totals[(0.5, 100)] == pytest.approx(
-        totals[(0.0, 100)] + 0.5 * float(slot_usage_entropy(masks)))
-    with pytest.raises(ValueError, match="usage_weight"):
-        UnsupervisedLoss(usage_weight=-1.0)
 
 
 def three_slot_scene():

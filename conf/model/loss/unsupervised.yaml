@@ -2,11 +2,9 @@
 # 0.1 x OGC smoothness + motion-head terms (rotation vs Kabsch, part-level distance, and a
 # classification term over the 60 candidate rotations).
 _target_: multibody.training.UnsupervisedLoss
+# l_seg is OGC's dynamic loss || sum_s M_s (T_s p - p') || (what the authors' release calls;
+# multibody.training.losses.dynamic_loss)
 seg_weight: 10.0
-# mixture: OGC's || sum_s M_s (T_s p - p') || (what the authors' release calls); per_slot: the
-# paper's eq. 8 read literally, sum_s || M_s (T_s p - p') ||. With OGC's smoothness weight and
-# start below, mixture trains best (demo: docs/findings.md)
-dynamic_form: mixture
 # OGC's weight; the term is off for the first smooth_start_samples training samples (OGC's
 # start_steps, which its trainer counts in samples: 1000 on SAPIEN), so that it cannot pull
 # the near-uniform masks of the untrained network to the uniform saddle (from step 0, 0.1
@@ -24,9 +22,6 @@ smooth:
 rot_weight: 1.0
 trans_weight: 1.0
 rot_ce_weight: 0.1
-# weight of the slot-usage entropy (multibody.training.losses.slot_usage_entropy), on from the
-# smoothness start: a pull towards fewer slots, which the dynamic loss leaves free
-usage_weight: 0.0
 # weight of the rigid merge term (multibody.training.losses.rigid_merge_loss), on from the
 # smoothness start: a pull to merge two slots when one's Kabsch motion explains the other's
 # points about as well as its own, which the dynamic loss leaves free (a rigid part in two slots)

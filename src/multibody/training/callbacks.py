@@ -82,22 +82,18 @@ class OnlineFlowUpdate(L.Callback):
     """After each training step: d_kl <- alpha d_kl + (1 - alpha) (U_s T^s o (M^s P_k) - P_k).
 
     ``alpha`` weights the OLD flow: 1 never updates (past flow only), 0 keeps only the current
-    estimate. T^s are the step's Kabsch motions, M the predicted masks of frame k (``hard``:
-    each point moves with its argmax part, the union of the paper's eq. 6; ``soft``: the
-    mask-weighted mix). Updates start at ``start_epoch`` so that the first pass sees the
-    cold-start flow unchanged.
+    estimate. T^s are the step's Kabsch motions, M the predicted masks of frame k: each point
+    moves with its argmax part, the union of the paper's eq. 6. Updates start at
+    ``start_epoch`` so that the first pass sees the cold-start flow unchanged.
     """
 
-    def __init__(self, alpha: float = 0.9, start_epoch: int = 0, assignment: str = "hard") -> None:
+    def __init__(self, alpha: float = 0.9, start_epoch: int = 1) -> None:
         if not 0.0 <= alpha <= 1.0:
             raise ValueError(f"model.alpha must be in [0, 1] (weight of the old flow), got {alpha}")
-        if assignment not in ("hard", "soft"):
-            raise ValueError(f"assignment must be 'hard' or 'soft', got {assignment!r}")
         if start_epoch < 0:
             raise ValueError(f"start_epoch must be >= 0, got {start_epoch}")
         self.alpha = alpha
         self.start_epoch = start_epoch
-        self.hard = assignment == "hard"
 
     @staticmethod
     def updated_flow(
@@ -107,10 +103,9 @@ class OnlineFlowUpdate(L.Callback):
         rot: torch.Tensor,
         trans: torch.Tensor,
         alpha: float,
-        hard: bool,
     ) -> torch.Tensor:
         """The update rule on tensors: flow, points (B, N, 3), masks (B, N, S), motions."""
-        return alpha * flow + (1 - alpha) * rigid_flow(points, masks, rot, trans, hard=hard)
+        return alpha * flow + (1 - alpha) * rigid_flow(points, masks, rot, trans, hard=True)
 
     def on_train_batch_end(
         self,
@@ -126,9 +121,8 @@ class OnlineFlowUpdate(L.Callback):
         if not isinstance(outputs, dict) or "kabsch" not in outputs:
             return
         rot, trans = outputs["kabsch"]
-        new = self.updated_flow(
-            outputs["flow"], batch["pc1"], outputs["masks1"], rot, trans, self.alpha, self.hard
-        )
+        new = self.updated_flow(outputs["flow"], batch["pc1"], outputs["masks1"], rot, trans,
+                                self.alpha)  # fmt: skip
         memory.write(batch["pair_index"], new.detach(), batch["aug_rot"])
         # monitoring only: how far the memory drifts from the true flow (never in the loss)
         epe = (new - batch["flow"]).norm(dim=-1).mean()
@@ -139,33 +133,20 @@ class OnlineFlowUpdate(L.Callback):
 class ConsensusReweighting(L.Callback):
     """beta^s_i = exp(-tau || R^s p_i + t^s - p'_i ||), from the motion head, weights l_seg.
 
-    ``weighting="slot"`` is the paper's eq. read literally: each slot's term of point i gets
-    that slot's own agreement. ``weighting="point"``: every slot's term of point i gets
-    exp(-tau min_s || R^s p_i + t^s - p'_i ||), the agreement of its flow with the part
-    motion that explains it best, so a point whose flow no part motion explains (a gross flow
-    error) loses weight, while a point that sits in the wrong slot keeps the gradient that
-    moves it out (the slot form down-weights exactly those: docs/findings.md, session 11).
-    Measured on the demo, the point form tested lower than the slot form (session 12).
-    It plugs itself into the module (``pl_module.consensus``); before ``warmup_epochs`` it
-    returns None (no reweighting), so an untrained motion head cannot zero the loss.
+    The paper's eq. read literally: each slot's term of point i gets that slot's own
+    agreement. It plugs itself into the module (``pl_module.consensus``); before
+    ``warmup_epochs`` it returns None (no reweighting), so an untrained motion head cannot
+    zero the loss.
     ``tau = None`` disables consensus (the ablation row without it).
     """
 
-    WEIGHTINGS = ("slot", "point")
-
-    def __init__(
-        self, tau: float | None = 1.0, warmup_epochs: int = 2, weighting: str = "slot"
-    ) -> None:
+    def __init__(self, tau: float | None = 1.0, warmup_epochs: int = 2) -> None:
         if tau is not None and not tau > 0:
             raise ValueError(f"model.tau must be > 0 (or null to disable consensus), got {tau}")
         if warmup_epochs < 0:
             raise ValueError(f"warmup_epochs must be >= 0, got {warmup_epochs}")
-        if weighting not in self.WEIGHTINGS:
-            raise ValueError(f"consensus weighting must be one of {self.WEIGHTINGS}, "
-                             f"got {weighting!r}")  # fmt: skip
         self.tau = tau
         self.warmup_epochs = warmup_epochs
-        self.weighting = weighting
         self.active = False
 
     def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
@@ -188,8 +169,6 @@ class ConsensusReweighting(L.Callback):
         """beta (B, N, S), detached, for points/target (B, N, 3) and motions (B, S, ...)."""
         with torch.no_grad():
             dist = part_residuals(points, target, rot, trans)  # (B, S, N)
-            if self.weighting == "point":
-                dist = dist.min(dim=1, keepdim=True).values.expand_as(dist)
             return torch.exp(-self.tau * dist).transpose(1, 2)
 
     def __call__(self, points, target, rot, trans) -> torch.Tensor | None:
