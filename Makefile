@@ -3,6 +3,9 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 export PYTHONHASHSEED := 0
+# OpenMP threads spin less while they wait, so tests and benchmarks degrade less on a busy
+# machine (src/multibody/openmp.py has the measurement); a value set by the caller wins
+export GOMP_SPINCOUNT ?= 10000
 
 .PHONY: install data train test bench lint baselines reproduce-small reproduce scale-study clean
 

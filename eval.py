@@ -7,6 +7,7 @@
 import hydra
 from omegaconf import DictConfig
 
+import multibody.openmp  # noqa: F401  (before torch loads libgomp)
 from multibody.training.pipeline import run_eval
 
 

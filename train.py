@@ -6,6 +6,7 @@ Sweeps: ``python train.py -m model.alpha=0.5,0.9 model.tau=1,2``. See README.md.
 import hydra
 from omegaconf import DictConfig
 
+import multibody.openmp  # noqa: F401  (before torch loads libgomp)
 from multibody.training.pipeline import run_train
 
 

@@ -61,7 +61,8 @@ def main() -> None:
 
     def step() -> None:
         out = net(pc1, pc2)
-        sum(v.square().mean() for v in out.values()).backward()
+        # a loss over every float output (slots2 holds indices)
+        sum(v.square().mean() for v in out.values() if v.is_floating_point()).backward()
 
     counter = FlopCounterMode(display=False)
     with counter:
