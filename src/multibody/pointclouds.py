@@ -37,7 +37,9 @@ def read_points(path: str | Path) -> np.ndarray:
             raise ImportError(f"reading {suffix} files needs open3d (open3d-cpu): {err}") from err
         points = np.asarray(o3d.io.read_point_cloud(str(path)).points)
         if suffix == ".ply" and len(points):
-            triangles = len(o3d.io.read_triangle_mesh(str(path)).triangles)
+            # quiet: open3d warns that a point-cloud PLY "appears to be a PointCloud"
+            with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+                triangles = len(o3d.io.read_triangle_mesh(str(path)).triangles)
             if triangles:
                 raise ValueError(f"{path}: holds a mesh ({triangles} triangles), not a point "
                                  "cloud; sample its surface into points first")
