@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import subprocess
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -101,3 +102,17 @@ def train_tiny(out: Path, data: Path, extra: tuple[str, ...] = NO_LOGGER) -> Pat
     )
     run_train(cfg)
     return Path(cfg.paths.output_dir)
+
+
+#: inference must not need these: each import of them fails in :func:`run_without_hydra`
+INFERENCE_FREE_OF = ("hydra", "omegaconf", "lightning", "torchmetrics")
+
+
+def run_without_hydra(body: str, cwd: Path) -> str:
+    """Run the Python lines ``body`` in a fresh interpreter in ``cwd`` where every import of
+    :data:`INFERENCE_FREE_OF` fails; assert it succeeds and return its stripped stdout."""
+    blocked = "".join(f"sys.modules[{name!r}] = None\n" for name in INFERENCE_FREE_OF)
+    done = subprocess.run([sys.executable, "-c", "import sys\n" + blocked + body],
+                          capture_output=True, text=True, cwd=cwd, check=False)
+    assert done.returncode == 0, done.stderr
+    return done.stdout.strip()

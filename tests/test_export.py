@@ -4,8 +4,6 @@
 """
 
 import functools
-import subprocess
-import sys
 
 import pytest
 import torch
@@ -21,7 +19,7 @@ from multibody.export import (
     read_checkpoint,
     resolve_checkpoint,
 )
-from tests.helpers import NO_LOGGER, TINY_OVERRIDES, compose_config
+from tests.helpers import NO_LOGGER, TINY_OVERRIDES, compose_config, run_without_hydra
 
 
 def pair_batch(n: int = 64, b: int = 2) -> tuple[torch.Tensor, torch.Tensor]:
@@ -158,16 +156,10 @@ def test_build_passes_over_a_removed_option_only_at_its_off_value():
 def test_an_export_segments_without_hydra_omegaconf_or_lightning(tiny_run, tmp_path):
     out = export(tiny_run, tmp_path / "model.pt")
     script = (
-        "import sys\n"
-        "for name in ('hydra', 'omegaconf', 'lightning', 'torchmetrics'):\n"
-        "    sys.modules[name] = None  # any import of them fails\n"
         "import numpy as np, multibody\n"
         f"seg = multibody.load({str(out)!r})\n"
         "pc = np.random.default_rng(0).standard_normal((64, 3)).astype('float32')\n"
         "out = seg.segment(pc, pc + 0.01, flow=np.full_like(pc, 0.01))\n"
         "print(out['labels1'].shape)\n"
     )
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                          cwd=tmp_path, check=False)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "(64,)"
+    assert run_without_hydra(script, tmp_path) == "(64,)"

@@ -1,8 +1,6 @@
 """Reading a user's clouds (``multibody.pointclouds``) and ``python -m multibody.segment``."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import open3d as o3d
@@ -11,6 +9,7 @@ import pytest
 from multibody.export import export
 from multibody.pointclouds import read_points
 from multibody.segment import main
+from tests.helpers import run_without_hydra
 
 
 def cloud(n: int, seed: int) -> np.ndarray:
@@ -95,15 +94,9 @@ def test_the_shipped_model_segments_without_hydra_omegaconf_or_lightning(tmp_pat
 
     assert PRETRAINED.is_file() and PRETRAINED.stat().st_size < 5e6
     script = (
-        "import sys\n"
-        "for name in ('hydra', 'omegaconf', 'lightning', 'torchmetrics'):\n"
-        "    sys.modules[name] = None\n"
         "import numpy as np, multibody\n"
         "pc = np.random.default_rng(0).standard_normal((700, 3)).astype('float32')\n"
         "out = multibody.load('pretrained').segment(pc, pc + 0.01, flow=np.full_like(pc, 0.01))\n"
         "print(out['part_labels1'].shape, out['sample1'].shape)\n"
     )
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                          cwd=tmp_path, check=False)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "(700,) (512,)"
+    assert run_without_hydra(script, tmp_path) == "(700,) (512,)"
