@@ -100,3 +100,20 @@ def test_the_shipped_model_segments_without_hydra_omegaconf_or_lightning(tmp_pat
         "print(out['part_labels1'].shape, out['sample1'].shape)\n"
     )
     assert run_without_hydra(script, tmp_path) == "(700,) (512,)"
+
+
+def test_cli_names_a_bad_flow_file(tiny_run, tmp_path, capsys):  # noqa: F811
+    a = write_cloud(tmp_path / "a.npy", cloud(40, 4))
+    flow = cloud(40, 5)
+    flow[7] = np.inf
+    np.save(tmp_path / "flow.npy", flow)
+    with pytest.raises(SystemExit):
+        main([str(a), str(a), "--out", str(tmp_path / "p.ply"), "--model", str(tiny_run),
+              "--flow", str(tmp_path / "flow.npy")])
+    assert "flow.npy: 1 point(s) with NaN or inf coordinates (first at row 7)" in (
+        capsys.readouterr().err)
+    np.save(tmp_path / "short.npy", cloud(30, 6))
+    with pytest.raises(SystemExit):
+        main([str(a), str(a), "--out", str(tmp_path / "p.ply"), "--model", str(tiny_run),
+              "--flow", str(tmp_path / "short.npy")])
+    assert "short.npy: the flow must be (N, 3) = (40, 3)" in capsys.readouterr().err

@@ -95,7 +95,7 @@ def main(argv: list[str] | None = None) -> None:
         pc1, pc2 = read_points(args.frame1), read_points(args.frame2)
         flow = None
         if args.flow:
-            flow = np.load(args.flow, allow_pickle=False)
+            flow = read_points(args.flow)  # an (N, 3) array, checked as a cloud's points are
             if flow.shape != pc1.shape:
                 raise ValueError(f"{args.flow}: the flow must be (N, 3) = {pc1.shape} like "
                                  f"{args.frame1}, got {flow.shape}")
