@@ -23,7 +23,7 @@ CONF = Path(__file__).resolve().parents[1] / "conf" / "model" / "net"
 def build(name: str, radius: float, num_slots: int) -> torch.nn.Module:
     """Instantiate ``conf/model/net/<name>.yaml`` with the given dataset scale."""
     node = OmegaConf.load(CONF / f"{name}.yaml")
-    scale = {"radius": radius, "num_slots": num_slots}
+    scale = {"radius": radius, "num_slots": num_slots, "neighbor_spread": 1}
     return hydra.utils.instantiate(OmegaConf.create({"dataset": {"scale": scale}, "net": node}).net)
 
 

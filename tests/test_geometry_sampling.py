@@ -77,6 +77,34 @@ def test_ball_query_matches_reference_and_pads_with_nearest(clouds):
     assert n_padded > 0  # the padding branch was exercised
 
 
+@pytest.mark.parametrize("spread", [2, 5])
+def test_ball_query_spread_takes_evenly_spaced_ranks_of_the_ball(clouds, spread):
+    radius, nsample = 0.35, 4
+    idx, valid = ball_query(clouds[:, :9], clouds, radius, nsample, spread)
+    assert idx.shape == valid.shape == (2, 9, nsample)
+    spread_out = 0
+    for b in range(2):
+        for p in range(9):
+            order, d = _sorted_neighbours_ref(clouds[b, p], clouds[b])
+            inside = [j for j in order[: nsample * spread] if d[j] < radius]
+            if len(inside) > nsample:
+                expect = [inside[r * len(inside) // nsample] for r in range(nsample)]
+                spread_out += 1
+            else:
+                expect = inside + [inside[0]] * (nsample - len(inside))
+            assert idx[b, p].tolist() == expect
+            assert valid[b, p].tolist() == [True] * min(len(inside), nsample) + [False] * (
+                nsample - min(len(inside), nsample))
+    assert spread_out > 0  # the spreading branch was exercised
+
+
+def test_ball_query_spread_with_fewer_points_than_samples():
+    pts = torch.tensor([[[0.0, 0, 0], [0.1, 0, 0], [5.0, 0, 0]]])
+    idx, valid = ball_query(pts[:, :1], pts, 1.0, 5, spread=3)
+    assert idx[0, 0].tolist() == [0, 1, 0, 0, 0]
+    assert valid[0, 0].tolist() == [True, True, False, False, False]
+
+
 def test_ball_query_more_samples_than_points():
     pts = torch.tensor([[[0.0, 0, 0], [0.1, 0, 0], [5.0, 0, 0]]])
     idx, valid = ball_query(pts[:, :1], pts, 1.0, 5)

@@ -51,18 +51,35 @@ def _check_equivariance(net, x):
     return out
 
 
-@pytest.mark.parametrize("layout", ["ico13", "epn24"])
-def test_backbone_equivariant_to_group_rotations_and_translations(layout):
+@pytest.mark.parametrize(("layout", "spread"), [("ico13", 1), ("epn24", 1), ("ico13", 3)])
+def test_backbone_equivariant_to_group_rotations_and_translations(layout, spread):
     torch.manual_seed(0)
-    net = EPNBackbone(0.3, LAYERS, kernel_layout=layout, feature_levels=[0, 1]).double()
+    net = EPNBackbone(0.3, LAYERS, kernel_layout=layout, feature_levels=[0, 1],
+                      neighbor_spread=spread).double()  # fmt: skip
     out = _check_equivariance(net, _cloud())
     assert out.feats.shape == (2, 128, 60, 18)
     assert [tuple(f.shape) for _, f in out.levels] == [(2, 64, 60, 8), (2, 32, 60, 10)]
 
 
-def test_default_config_backbone_equivariant():
+def test_neighbor_spread_reaches_further_at_the_same_neighbour_count():
+    x = _cloud(256, seed=2)
+    reach = {}
+    for spread in (1, 4):
+        net = EPNBackbone(0.3, LAYERS, neighbor_spread=spread).double()
+        nbhd = net._neighbourhood(x, x, net.specs[0])
+        dist = (sampling.gather_points(x, nbhd.idx) - x[:, :, None]).norm(dim=-1)
+        reach[spread] = float(dist.max(dim=-1).values.median())
+        assert nbhd.idx.shape == (2, 256, 12)
+    # the 12 nearest of 256 points in a unit cube stay well inside the 0.3 ball; spread
+    # across it, they reach its edge (strictly inside)
+    assert reach[1] < 0.8 * 0.3 < reach[4] < 0.3
+
+
+@pytest.mark.parametrize("spread", [1, 4])
+def test_default_config_backbone_equivariant(spread):
     node = OmegaConf.load("conf/model/net/epn.yaml").backbone
-    cfg = OmegaConf.create({"dataset": {"scale": {"radius": 0.2}}, "backbone": node})
+    scale = {"radius": 0.2, "neighbor_spread": spread}
+    cfg = OmegaConf.create({"dataset": {"scale": scale}, "backbone": node})
     torch.manual_seed(0)
     net = hydra.utils.instantiate(cfg.backbone).double()
     _check_equivariance(net, _cloud(256, seed=1))
@@ -112,7 +129,8 @@ def test_authors_config_parameter_count():
     # The reference EPN stack counts 856,224; we drop the first layer's dead skip (64) and the skip
     # biases that InstanceNorm cancels (32 + 64 + 64 + 64 + 128).
     node = OmegaConf.load("conf/model/net/epn_authors.yaml").backbone
-    cfg = OmegaConf.create({"dataset": {"scale": {"radius": 0.2}}, "backbone": node})
+    scale = {"radius": 0.2, "neighbor_spread": 1}
+    cfg = OmegaConf.create({"dataset": {"scale": scale}, "backbone": node})
     net = hydra.utils.instantiate(cfg.backbone)
     assert sum(p.numel() for p in net.parameters()) == 856_224 - 64 - 352
 
@@ -137,7 +155,8 @@ def _forward_backward(net, x):
 
 def _default_backbone(fused):
     node = OmegaConf.load("conf/model/net/epn.yaml").backbone
-    cfg = OmegaConf.create({"dataset": {"scale": {"radius": 0.2}}, "backbone": node})
+    scale = {"radius": 0.2, "neighbor_spread": 1}
+    cfg = OmegaConf.create({"dataset": {"scale": scale}, "backbone": node})
     return hydra.utils.instantiate(cfg.backbone, fused=fused)
 
 

@@ -10,7 +10,7 @@ CONFIGS = ("epn", "epn_global", "pointconv")
 
 def _instantiate(name, num_slots=4):
     node = OmegaConf.load(f"conf/model/net/{name}.yaml")
-    scale = {"radius": 0.25, "num_slots": num_slots}
+    scale = {"radius": 0.25, "num_slots": num_slots, "neighbor_spread": 1}
     cfg = OmegaConf.create({"dataset": {"scale": scale}, "net": node})
     torch.manual_seed(0)
     return hydra.utils.instantiate(cfg.net)

@@ -39,6 +39,9 @@ datamodule:
 scale:
   num_points: 512
   radius: 0.2
+  # a layer's neighbours spread over the ball's nearest neighbor_spread x neighbors points
+  # (1: the nearest; models/epn.py)
+  neighbor_spread: 1
   # RMS distance of a frame's points from their centroid; the Python API scales a user's pair
   # to it (multibody.resampling). Measured on the generated articulated train split: 0.307 for
   # complete clouds, 0.303 for depth scans (objects of bounding-box diagonal 1)

@@ -40,6 +40,9 @@ scale:
   # neighbours per ball at the first strided layer (N/2 FPS centres); 0.08 gives 77 on the
   # generated complete rooms (0.06: 42, 0.1: over 100); mean point spacing 0.016.
   radius: 0.08
+  # a layer's neighbours spread over the ball's nearest neighbor_spread x neighbors points
+  # (1: the nearest; models/epn.py)
+  neighbor_spread: 1
   num_slots: 8
   up_axis: 1
   flow_threshold: 0.01

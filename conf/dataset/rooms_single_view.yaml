@@ -41,6 +41,9 @@ scale:
   # neighbours per ball at the first strided layer (N/2 FPS centres); single-view clouds are
   # denser on what is seen, so 0.07 gives 74 there (0.06: 57, 0.075: 84).
   radius: 0.07
+  # a layer's neighbours spread over the ball's nearest neighbor_spread x neighbors points
+  # (1: the nearest; models/epn.py)
+  neighbor_spread: 1
   num_slots: 8
   up_axis: 1
   flow_threshold: 0.01

@@ -37,6 +37,9 @@ scale:
   # neighbours per ball at the first strided layer (N/2 FPS centres); 1.0 m gives 77 on the
   # generated 8192-point street scans (0.5 m: 22, 1.5 m: 160). Mean point spacing: 0.13 m.
   radius: 1.0
+  # a layer's neighbours spread over the ball's nearest neighbor_spread x neighbors points
+  # (1: the nearest; models/epn.py)
+  neighbor_spread: 1
   num_slots: 10
   up_axis: 1
   flow_threshold: 0.05

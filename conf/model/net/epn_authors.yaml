@@ -8,6 +8,7 @@ detach_motion_inputs: true
 backbone:
   _target_: multibody.models.EPNBackbone
   radius: ${dataset.scale.radius}
+  neighbor_spread: ${dataset.scale.neighbor_spread}
   layers:
     - {channels: 32, stride: 2, radius: 1.0, neighbors: 96}
     - {channels: 32, stride: 1, radius: 1.41421, neighbors: 48}

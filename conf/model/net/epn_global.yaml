@@ -6,6 +6,7 @@ detach_motion_inputs: true
 backbone:
   _target_: multibody.models.EPNBackbone
   radius: ${dataset.scale.radius}
+  neighbor_spread: ${dataset.scale.neighbor_spread}
   # radius is in units of the base radius; x sqrt(2) per halving keeps the expected
   # neighbour count on a surface constant
   layers:

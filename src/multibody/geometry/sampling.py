@@ -157,22 +157,40 @@ def nearest_index(query: torch.Tensor, support: torch.Tensor) -> torch.Tensor:
 
 
 def ball_query(
-    query: torch.Tensor, support: torch.Tensor, radius: float, nsample: int
+    query: torch.Tensor, support: torch.Tensor, radius: float, nsample: int, spread: int = 1
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """The nearest ``nsample`` support points within ``radius`` of each query point.
+    """``nsample`` support points within ``radius`` of each query point, nearest first.
 
     query: (B, P, 3), support: (B, N, 3) -> idx (B, P, nsample) long, valid (B, P, nsample) bool.
 
-    Padding policy: neighbours are taken nearest first; slots beyond the points inside the ball
-    (distance < radius, strict), and slots beyond N, repeat the nearest support point and are
-    marked ``valid = False``, so consumers can give them zero weight. Unlike EPN's index-order
-    scan, the result does not depend on the order of the support points (up to exact ties).
+    ``spread`` > 1 widens the reach at the same cost: of the ``spread * nsample`` nearest
+    points, those inside the ball are ranked by distance and ``nsample`` of them are taken
+    at evenly spaced ranks (always the nearest, then outwards), so the selection spans the
+    whole ball instead of its innermost ``nsample`` points. With ``spread`` 1 it is the
+    nearest ``nsample`` points.
+
+    Padding policy: slots beyond the points inside the ball (distance < radius, strict), and
+    slots beyond N, repeat the nearest support point and are marked ``valid = False``, so
+    consumers can give them zero weight. Unlike EPN's index-order scan, the result does not
+    depend on the order of the support points (up to exact ties), so a rotation of the cloud
+    selects the same neighbours.
     """
-    if radius <= 0 or nsample < 1:
-        raise ValueError(f"ball_query: need radius > 0 and nsample >= 1, got {radius}, {nsample}")
-    k = min(nsample, support.shape[1])
+    if radius <= 0 or nsample < 1 or spread < 1:
+        raise ValueError(f"ball_query: need radius > 0, nsample >= 1 and spread >= 1, got "
+                         f"{radius}, {nsample}, {spread}")  # fmt: skip
+    k = min(nsample * spread, support.shape[1])
     dist, idx = knn(query, support, k)
     valid = dist < radius
+    if spread > 1:
+        # the points inside the ball are a prefix of the sorted candidates; rank j * count //
+        # nsample is the j-th of nsample evenly spaced ranks (rank j itself when the ball holds
+        # nsample points or fewer, whose slots beyond the count are invalid anyway)
+        count = valid.sum(dim=-1, keepdim=True).clamp(min=nsample)
+        ranks = torch.arange(nsample, device=idx.device) * count // nsample
+        beyond = ranks >= k  # only when the cloud has fewer than nsample points
+        ranks = ranks.clamp(max=k - 1)
+        idx, valid = idx.gather(-1, ranks), valid.gather(-1, ranks) & ~beyond
+        k = nsample
     if k < nsample:
         pad = nsample - k
         idx = torch.cat([idx, idx[..., :1].expand(*idx.shape[:-1], pad)], dim=-1)

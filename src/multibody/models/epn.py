@@ -151,13 +151,15 @@ def neighbourhood(
     kernel: torch.Tensor,
     sigma: float,
     rotated_kernel: torch.Tensor | None,
+    spread: int = 1,
 ) -> Neighbourhood:
     """Kernel weights relu(1 - |d - k|^2 / sigma), zero for padded neighbours.
 
     centers: (B, P, 3), support: (B, Q, 3), kernel: (K, 3) scaled; rotated_kernel: (A, K, 3)
-    scaled, or None to use the anchor-free weights of a group-closed kernel.
+    scaled, or None to use the anchor-free weights of a group-closed kernel; ``spread``: of
+    :func:`~multibody.geometry.sampling.ball_query`.
     """
-    idx, valid = ball_query(centers, support, radius, nsample)
+    idx, valid = ball_query(centers, support, radius, nsample, spread)
     rel = gather_points(support, idx) - centers[:, :, None]  # (B, P, nn, 3)
     pts = kernel if rotated_kernel is None else rotated_kernel.reshape(-1, 3)
     pts = pts.to(rel)
@@ -413,6 +415,9 @@ class PointConvStack(nn.Module):
         feature_levels: which levels (Python indices) are interpolated to the input points
             and concatenated into ``feats``; interpolating (B, N, A, D) is memory-bound, so
             the budget configs use the coarsest level only.
+        neighbor_spread: a layer's ``neighbors`` are spread evenly by distance rank over
+            the ball's nearest ``neighbor_spread x neighbors`` points (1: the nearest), which
+            widens its reach at the same cost where the ball holds more points than that.
         negative_slope, norm_eps: leaky ReLU slope and InstanceNorm epsilon.
         fused: use the chunked conv kernels and the fused norm + activation (speed only; the
             plain autograd composition, ``False``, computes the same to rounding).
@@ -434,8 +439,12 @@ class PointConvStack(nn.Module):
         norm_eps: float,
         feature_levels: Sequence[int],
         fused: bool = True,
+        neighbor_spread: int = 1,
     ) -> None:
         super().__init__()
+        if neighbor_spread < 1:
+            raise ValueError(f"backbone: neighbor_spread must be >= 1, got {neighbor_spread}")
+        self.neighbor_spread = neighbor_spread
         if radius <= 0 or kernel_ratio <= 0 or sigma_ratio <= 0:
             raise ValueError(
                 f"backbone: radius, kernel_ratio, sigma_ratio must be > 0, got "
@@ -516,7 +525,7 @@ class PointConvStack(nn.Module):
         if self.layers[0].kernel_perm is None:
             rotated = torch.einsum("aij,kj->aki", self.anchors, kernel)
         return neighbourhood(centers, support, r, spec["neighbors"], kernel,
-                             self.sigma_ratio * r * r, rotated)  # fmt: skip
+                             self.sigma_ratio * r * r, rotated, self.neighbor_spread)  # fmt: skip
 
 
 class EPNBackbone(PointConvStack):
@@ -535,12 +544,13 @@ class EPNBackbone(PointConvStack):
         norm_eps: float = 1e-5,
         feature_levels: Sequence[int] = (-1,),
         fused: bool = True,
+        neighbor_spread: int = 1,
     ) -> None:
         if num_anchors != 60:
             raise ValueError(f"EPNBackbone: num_anchors must be 60, got {num_anchors}")
         super().__init__(radius, layers, num_anchors, kernel_layout, kernel_ratio, sigma_ratio,
                          intra_kernel, False, negative_slope, norm_eps, feature_levels,
-                         fused)  # fmt: skip
+                         fused, neighbor_spread)  # fmt: skip
 
 
 class PointConvBackbone(PointConvStack):
@@ -563,7 +573,8 @@ class PointConvBackbone(PointConvStack):
         norm_eps: float = 1e-5,
         feature_levels: Sequence[int] = (-1,),
         fused: bool = True,
+        neighbor_spread: int = 1,
     ) -> None:
         super().__init__(radius, layers, 1, kernel_layout, kernel_ratio, sigma_ratio, 0,
                          input_xyz, negative_slope, norm_eps, feature_levels,
-                         fused)  # fmt: skip
+                         fused, neighbor_spread)  # fmt: skip
