@@ -74,8 +74,10 @@ class Planner:
         return Job("train", dataset, row, seed, tuple(overrides), self.run_dir(dataset, row, seed))
 
     def baseline(self, dataset: str, model: str) -> Job:
+        """A classical baseline's eval.py run: the experiment of ``dataset`` and ``model``
+        (:func:`row_experiment`); training-free, so one run at the study's seed."""
         seed = int(self.cfg.seed)
-        overrides = [*self.base(dataset), f"model={model}", f"seed={seed}"]
+        overrides = [*self.base(dataset, row_experiment(dataset, model)), f"seed={seed}"]
         return Job("eval", dataset, model, seed, tuple(overrides),
                    self.run_dir(dataset, model, seed))
 
@@ -107,25 +109,26 @@ class Planner:
 
     def pilot_a(self) -> list[Job]:
         """Per net: train on the first frames (its own test: first frames), then eval.py on
-        all frames and on all frames under a random rotation of each test pair."""
+        all frames and on all frames under a random rotation of each test pair. Each of the
+        three is the experiment of its row (:func:`row_experiment`): the model, the net, the
+        training pairs and the test's rotation are in the experiments, the size's data and
+        budget here."""
         g = self.cfg.pilot_a
-        rotation = [
-            "+dataset.datamodule.eval_augmentation._target_=multibody.data.common.Augmentation",
-            f"+dataset.datamodule.eval_augmentation.rotation={g.test_rotation}",
-            "+dataset.datamodule.eval_augmentation.up_axis=${dataset.scale.up_axis}",
-        ]
+        net_overrides = raw(self.cfg.overrides.net)
         jobs = []
         for net in g.nets:
-            model = [f"model={g.model}", f"model/net={net}", *raw(self.cfg.overrides.net)]
+            row = f"pilot_a_{net}"
             for seed in seeds_of(self.cfg, self.cfg.other_seeds):
-                trained = self.train(g.dataset, f"pilot_a_{net}", seed,
-                                     [*model, *raw(g.train_overrides)], g.budget)
+                trained = self.train(g.dataset, row, seed, [], g.budget,
+                                     experiment=row_experiment(g.dataset, row))
                 jobs.append(trained)
-                for variant, extra in (("all", []), (g.test_rotation, rotation)):
-                    row = f"pilot_a_{net}_{variant}"
-                    overrides = [*self.base(g.dataset), *model, *extra]
-                    jobs.append(Job("eval", g.dataset, row, seed, tuple(overrides),
-                                    self.run_dir(g.dataset, row, seed), trained.run_dir))
+                for variant in ("all", g.test_rotation):
+                    test = f"{row}_{variant}"
+                    # the trained network's size (smoke's tiny net), so its checkpoint loads
+                    overrides = [*self.base(g.dataset, row_experiment(g.dataset, test)),
+                                 *net_overrides]
+                    jobs.append(Job("eval", g.dataset, test, seed, tuple(overrides),
+                                    self.run_dir(g.dataset, test, seed), trained.run_dir))
         return jobs
 
     def pilot_c(self) -> list[Job]:
@@ -173,11 +176,12 @@ class Planner:
         return {g: build[g]() for g in GROUPS if g in groups}
 
 
-def row_experiment(dataset: str, model: str) -> str:
-    """The experiment a learned row trains, ``conf/experiment/<dataset>_<model>.yaml``: its
-    dataset and model config, so that ``python train.py experiment=<it>`` is the row (the
-    study adds its size's data and budget)."""
-    return f"{dataset}_{model}"
+def row_experiment(dataset: str, row: str) -> str:
+    """The experiment of a study row, ``conf/experiment/<dataset>_<row>.yaml``: a learned
+    row's dataset and model config (``row`` is its model config's name, or a pilot's row), a
+    classical baseline's dataset and model, so that ``python train.py experiment=<it>`` (or
+    ``eval.py``) is the row; the study adds its size's data and budget."""
+    return f"{dataset}_{row}"
 
 
 def hydra_value(value: object) -> str:

@@ -396,8 +396,10 @@ class Writer:
         if dataset not in self.summaries:
             jobs = [j for (d, _), js in self.res.jobs.items() if d == dataset for j in js
                     if j.is_done()]
-            # a run on the dataset's own pairs, not pilot (a)'s first-frame subset
-            jobs.sort(key=lambda j: any("view_pairs" in o for o in j.overrides))
+            # a run on the dataset's own pairs, not pilot (a)'s first-frame subset (its
+            # training runs; their tests are on all pairs)
+            subset = {j.run_dir for j in self.res.groups.get("pilot_a", []) if j.kind == "train"}
+            jobs.sort(key=lambda j: j.run_dir in subset)
             cfg = job_config(jobs[0]) if jobs else None
             self.categories[dataset] = None if cfg is None else split_categories(cfg)
             self.summaries[dataset] = ("not run" if cfg is None

@@ -3,10 +3,11 @@
 # reproduce_smoke.yaml for the tests) has this one in its defaults list and holds the budgets:
 # data sizes, training lengths, seeds, grid values.
 # Every row is a train.py / eval.py run with the Hydra overrides built from this file, so the
-# document can print the exact command of each row. A learned row of the tables and the
-# sensitivity grid trains the experiment conf/experiment/<dataset>_<model>.yaml (its dataset
-# and model config; studies.reproduction.row_experiment), the overrides adding the size's data
-# and budget.
+# document can print the exact command of each row. Every row of the tables, the pilot study
+# (a) and the sensitivity grid runs an experiment, conf/experiment/<dataset>_<row>.yaml (a
+# learned row's dataset and model config, a classical baseline's dataset and model, a pilot
+# row's net, pairs and test rotation; studies.reproduction.row_experiment), the overrides
+# adding the size's data and budget (and a grid cell's alpha and tau).
 
 kind: reproduction
 size: base
@@ -56,7 +57,7 @@ overrides:
     rooms_single_view: []
     traffic: []
 
-# the classical baselines (eval.py model=<name>, training-free)
+# the classical baselines (eval.py experiment=<dataset>_<name>, training-free)
 baselines: [dbscan, ward, ssc, trajaffn]
 
 # Table 2 analogue (SAPIEN in the paper): the learned rows get `seeds` runs each
@@ -85,23 +86,25 @@ table34:
 
 # Pilot study (a): the segmentation head trained on the first frames only, tested on all
 # frames and on randomly SO(3)-rotated scenes. Supervised (GT masks) so that the comparison
-# isolates the backbone's invariance from the unsupervised objective.
+# isolates the backbone's invariance from the unsupervised objective. Each row is an
+# experiment (studies.reproduction.row_experiment): per net, the training run
+# conf/experiment/articulated_pilot_a_<net>.yaml and the tests of its checkpoint
+# articulated_pilot_a_<net>_all.yaml and articulated_pilot_a_<net>_<test_rotation>.yaml.
+# `model`, `train_pairs` and `test_rotation` say what those experiments set, for the document
+# (tests/test_studies_experiments.py checks that they agree).
 pilot_a:
   dataset: articulated
   model: ours_sup
   # non-equivariant, global equivariance, point-level invariance
   nets: [pointconv, epn_global, epn]
   # training pairs (and those of the training run's own val / test): frame 0 as the first
-  # frame of every pair. `view_pairs` sets every split's pairs, `train_view_pairs` (where the
-  # dataset config has it) the training split's
+  # frame of every pair
   train_pairs: [[0, 1]]
-  train_overrides:
-    - +dataset.datamodule.view_pairs=[[0,1]]
-    - ++dataset.datamodule.train_view_pairs=[[0,1]]
   # training-length overrides of this group's runs, after (winning over) overrides.train:
   # one pair per object is a sixth of the other rows' pairs per epoch
   budget: []
-  # Augmentation.rotation of the rotated test (multibody.data.common.random_rotation)
+  # Augmentation.rotation of the rotated test (multibody.data.common.random_rotation), and
+  # the name of its rows and experiments
   test_rotation: so3
 
 # Pilot study (c): the motion head alone on ground-truth masks (Kabsch of the GT flow as the

@@ -1,0 +1,19 @@
+# @package _global_
+# A row of the reproduction study (conf/study/reproduction.yaml): pilot study (a), the
+# supervised model with global equivariance (model/net=epn_global: one anchor selection per
+# cloud) trained on the first frames only: frame 0 as the first frame of every pair, in every
+# split (view_pairs: its own test is on those pairs too) and in the training split
+# (train_view_pairs, which the dataset config sets to all its pairs). eval.py then tests it on
+# all frames (articulated_pilot_a_epn_global_all) and on randomly rotated ones
+# (articulated_pilot_a_epn_global_so3).
+# The study adds its size's data and budget (conf/study/reproduce_<size>.yaml).
+#   python train.py experiment=articulated_pilot_a_epn_global
+defaults:
+  - override /dataset: articulated
+  - override /model: ours_sup
+  - override /model/net: epn_global
+
+dataset:
+  datamodule:
+    view_pairs: [[0, 1]]
+    train_view_pairs: [[0, 1]]

@@ -1,0 +1,16 @@
+# @package _global_
+# A row of the reproduction study (conf/study/reproduction.yaml): pilot study (a), the test of
+# articulated_pilot_a_pointconv's network on all test pairs, each pair under a random SO(3)
+# rotation of its own (multibody.data.common.random_rotation, drawn from the run's seed and the
+# pair's index, so that a rerun tests the same rotations). The study passes that run's tested
+# checkpoint and adds its size's data.
+#   python eval.py experiment=articulated_pilot_a_pointconv_so3 ckpt_path=<that checkpoint>
+defaults:
+  - articulated_pilot_a_pointconv_all
+
+dataset:
+  datamodule:
+    eval_augmentation:
+      _target_: multibody.data.common.Augmentation
+      rotation: so3
+      up_axis: ${dataset.scale.up_axis}

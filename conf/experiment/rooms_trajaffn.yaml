@@ -1,0 +1,9 @@
+# @package _global_
+# A row of the reproduction study (conf/study/reproduction.yaml):
+# the classical baseline trajectory affinity (training-free: it clusters the cold-start flow);
+# Table 3 (OGC-DR analogue).
+# The study adds its size's data (conf/study/reproduce_<size>.yaml).
+#   python eval.py experiment=rooms_trajaffn
+defaults:
+  - override /dataset: rooms
+  - override /model: trajaffn
