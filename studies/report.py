@@ -166,10 +166,11 @@ def aggregate(runs: Sequence[Run]) -> list[Row]:
 
 
 def format_cell(row: Row, key: str) -> str:
-    """``63.8`` / ``63.8 ± 1.2`` (percent) or ``0.0123 ± 0.0004`` (EPE3D); ``-`` if missing."""
+    """``63.8`` / ``63.8 ± 1.2`` (percent) or ``0.0123 ± 0.0004`` (an EPE3D: ``EPE3D``,
+    ``cold_EPE3D``, ``head_EPE3D``, in scene units); ``-`` if missing."""
     if key not in row.mean:
         return "-"
-    scale, fmt = (1.0, "{:.4f}") if key == "EPE3D" else (100.0, "{:.1f}")
+    scale, fmt = (1.0, "{:.4f}") if key.endswith("EPE3D") else (100.0, "{:.1f}")
     text = fmt.format(scale * row.mean[key])
     if not math.isnan(row.std[key]):
         text += " ± " + fmt.format(scale * row.std[key])

@@ -329,15 +329,36 @@ def rotation_checks(cfg: DictConfig, res: Results) -> list[Check]:
 
 
 # ------------------------------------------------------------------------------ tables
-def metric_table(rows: Sequence[tuple[str, Row | None, float | None, str]]) -> list[str]:
-    """``| label | runs | AP ... EPE3D | paper AP | s/run |`` from (label, row, seconds,
-    paper AP text) tuples."""
-    head = ["| row | runs | " + " | ".join(TABLE_KEYS) + " | paper AP | s / run |",
-            "|---|---:|" + "---:|" * (len(TABLE_KEYS) + 2)]
+#: the segmentation columns of the tables (percent), then the two EPE3D columns
+SEGMENTATION_KEYS = tuple(k for k in TABLE_KEYS if k != "EPE3D")
+#: the header of the method's motion flow EPE3D (a learned row's ``EPE3D``: the motion
+#: estimator's flow from its segments) and of the input flow's (the cold-start flow that a
+#: learned row starts from, ``cold_EPE3D``, and that a classical baseline clusters, its
+#: ``EPE3D``)
+MOTION_EPE_COLUMN = "EPE3D"
+FLOW_EPE_COLUMN = "flow EPE3D"
+
+
+def epe_cells(row: Row, classical: bool) -> list[str]:
+    """The motion flow's and the input flow's EPE3D cells of a row: a classical baseline
+    estimates no motion, and its metrics.json's ``EPE3D`` is the flow it clustered; a learned
+    run from before ``cold_EPE3D`` was recorded has ``-`` for the input flow."""
+    if classical:
+        return ["-", format_cell(row, "EPE3D")]
+    return [format_cell(row, "EPE3D"), format_cell(row, "cold_EPE3D")]
+
+
+def metric_table(rows: Sequence[tuple[str, Row | None, float | None, str, bool]]
+                 ) -> list[str]:
+    """``| label | runs | AP ... RI | EPE3D | flow EPE3D | paper AP | s/run |`` from (label,
+    row, seconds, paper AP text, classical baseline) tuples (:func:`epe_cells`)."""
+    columns = [*SEGMENTATION_KEYS, MOTION_EPE_COLUMN, FLOW_EPE_COLUMN]
+    head = ["| row | runs | " + " | ".join(columns) + " | paper AP | s / run |",
+            "|---|---:|" + "---:|" * (len(columns) + 2)]
     lines = []
-    for label, row, seconds, paper in rows:
-        cells = ["-"] * len(TABLE_KEYS) if row is None else [format_cell(row, k)
-                                                             for k in TABLE_KEYS]
+    for label, row, seconds, paper, classical in rows:
+        cells = (["-"] * len(columns) if row is None else
+                 [*(format_cell(row, k) for k in SEGMENTATION_KEYS), *epe_cells(row, classical)])
         runs = 0 if row is None else row.n_runs
         secs = "-" if seconds is None else f"{seconds:.0f}"
         lines.append(f"| {label} | {runs} | " + " | ".join(cells) + f" | {paper} | {secs} |")
@@ -359,8 +380,9 @@ def commands(jobs: Sequence[Job]) -> list[str]:
 
 def dataset_table(cfg: DictConfig, res: Results, dataset: str, models: Sequence[str]
                   ) -> list[str]:
-    rows = [(m, res.row(dataset, m), res.seconds(dataset, m), paper_ap(cfg, dataset, m))
-            for m in [*models, *cfg.baselines]]
+    """The learned ``models`` and the classical baselines on ``dataset``."""
+    rows = [(m, res.row(dataset, m), res.seconds(dataset, m), paper_ap(cfg, dataset, m),
+             m in cfg.baselines) for m in [*models, *cfg.baselines]]
     return metric_table(rows)
 
 
@@ -438,8 +460,13 @@ class Writer:
             f"learned row, starting at {self.cfg.seed}; mean ± sample std over seeds",
             f"- Training budget (and tested checkpoint) per run: {self.budgets()}",
             *time_cap_note([j for jobs in self.res.groups.values() for j in jobs]),
-            "- AP, PQ, F1, Pre, Rec, mIoU, RI in percent, EPE3D in scene units (the EPE3D of "
-            "a classical baseline is that of the cold-start flow it clusters)", "")
+            "- AP, PQ, F1, Pre, Rec, mIoU, RI in percent, EPE3D in scene units: "
+            f"`{MOTION_EPE_COLUMN}` is the motion flow a learned row estimates from its "
+            f"segments (none for a classical baseline), `{FLOW_EPE_COLUMN}` the input "
+            "cold-start flow's (a learned row's `cold_EPE3D`, on the pairs of its EPE3D; the "
+            "flow a classical baseline clusters, on the pairs it segments, not the dataset "
+            "config's `test_motion_pairs` where it lists them). The paper reports EPE3D x "
+            "100, so 0.0547 here is 5.47 there", "")
         failed = self.res.failed()
         if failed:
             self.add("**Failed runs** (see their `failed.txt`): "
@@ -478,7 +505,7 @@ class Writer:
         self.data_line(g.dataset)
         rows = [(f"{r.label} (`{r.model}`)", self.res.row(g.dataset, r.model),
                  self.res.seconds(g.dataset, r.model),
-                 f"{self.cfg.paper.table1_ap[r.model]:.1f}") for r in g.rows]
+                 f"{self.cfg.paper.table1_ap[r.model]:.1f}", False) for r in g.rows]
         self.add(*metric_table(rows), "", *self.consensus_note(), *commands(
             self.res.groups["table1"]))
 

@@ -21,7 +21,15 @@ from studies.config import load_study
 from studies.jobs import estimate_seconds, last_wins, unique_jobs
 from studies.report import Row
 from studies.reproduction import GROUPS, Planner
-from studies.reproduction_document import Check, above, within_spread
+from studies.reproduction_document import (
+    FLOW_EPE_COLUMN,
+    MOTION_EPE_COLUMN,
+    Check,
+    above,
+    dataset_table,
+    metric_table,
+    within_spread,
+)
 
 #: every section the document must have when all groups run
 SECTIONS = (
@@ -281,6 +289,9 @@ class _Rows:
     def first(self, dataset: str, row: str) -> None:
         return None
 
+    def seconds(self, dataset: str, row: str) -> None:
+        return None
+
 
 def test_document_says_when_heads_did_not_learn_and_the_grid_is_within_seed_noise(tmp_path):
     from studies.reproduction import sensitivity_row
@@ -310,6 +321,39 @@ def test_document_says_when_heads_did_not_learn_and_the_grid_is_within_seed_nois
     assert "within the seed spread of `ours_unsup` in Table 2 (± 10.0)" in untrained
     learned = document(rot_err=5.0, cell_gap=0.2)
     assert "no head has fitted" not in learned and "cannot rank" not in learned
+
+
+def test_tables_give_the_motion_flow_and_the_input_flow_their_own_epe3d_column():
+    """A learned row's EPE3D is its motion flow's and its cold_EPE3D the input flow's; a
+    classical baseline estimates no motion and its EPE3D is the flow it clusters; a learned
+    run from before cold_EPE3D was recorded still renders, without an input-flow value."""
+    cfg = load_study("reproduce_small")
+    learned, older, baseline = cfg.table2.models[0], cfg.table2.models[1], cfg.baselines[0]
+
+    def row(name: str, **epe: float) -> Row:
+        mean = {"AP": 0.2, **epe}
+        return Row("articulated", name, 1, mean, {k: float("nan") for k in mean})
+
+    rows = {("articulated", learned): row(learned, EPE3D=0.2441, cold_EPE3D=0.0547),
+            ("articulated", older): row(older, EPE3D=0.2166),
+            ("articulated", baseline): row(baseline, EPE3D=0.0515)}
+    lines = dataset_table(cfg, _Rows(rows), "articulated", [learned, older])
+
+    def cells(line: str) -> list[str]:
+        return [c.strip() for c in line.strip().strip("|").split("|")]
+
+    header = cells(lines[0])
+    motion, flow = header.index(MOTION_EPE_COLUMN), header.index(FLOW_EPE_COLUMN)
+    by_row = {cells(line)[0]: cells(line) for line in lines[2:]}
+    assert all(len(c) == len(header) for c in by_row.values())
+    assert (by_row[learned][motion], by_row[learned][flow]) == ("0.2441", "0.0547")
+    assert (by_row[older][motion], by_row[older][flow]) == ("0.2166", "-")
+    assert (by_row[baseline][motion], by_row[baseline][flow]) == ("-", "0.0515")
+    # the segmentation columns keep their percent
+    assert by_row[baseline][header.index("AP")] == "20.0"
+    # a row of no finished run fills every column
+    empty = cells(metric_table([("none", None, None, "-", False)])[2])
+    assert len(empty) == len(header) and empty[motion] == empty[flow] == "-"
 
 
 def test_document_names_runs_tested_before_the_strategy_acted(tmp_path):
