@@ -463,9 +463,9 @@ class Writer:
             "- AP, PQ, F1, Pre, Rec, mIoU, RI in percent, EPE3D in scene units: "
             f"`{MOTION_EPE_COLUMN}` is the motion flow a learned row estimates from its "
             f"segments (none for a classical baseline), `{FLOW_EPE_COLUMN}` the input "
-            "cold-start flow's (a learned row's `cold_EPE3D`, on the pairs of its EPE3D; the "
-            "flow a classical baseline clusters, on the pairs it segments, not the dataset "
-            "config's `test_motion_pairs` where it lists them). The paper reports EPE3D x "
+            "cold-start flow's (a learned row's `cold_EPE3D`; the flow a classical baseline "
+            "clusters), both on the dataset config's `test_motion_pairs` where it lists them "
+            "(all 12 ordered pairs on the articulated data). The paper reports EPE3D x "
             "100, so 0.0547 here is 5.47 there", "")
         failed = self.res.failed()
         if failed:

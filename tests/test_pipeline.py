@@ -53,14 +53,17 @@ def test_eval_runs_a_baseline_and_writes_metrics(tmp_path):
     for key in ("AP", "PQ", "F1", "Pre", "Rec", "mIoU", "RI"):
         assert 0.0 <= written[key] <= 1.0
     assert written["EPE3D"] > 0  # the noisy cold-start flow it clustered
-    # the config's motion pairs are the learned model's: a baseline scores its input flow on
-    # the pairs it segments, so the result is the same without them
-    single = compose_config(
+    # a baseline scores its input flow on the config's motion pairs, as a learned model its
+    # cold_EPE3D, and segments the segmentation pairs: without motion pairs the segmentation
+    # is the same and the flow is scored on the segmentation pairs instead
+    single = run_eval(compose_config(
         ["model=dbscan", f"dataset.datamodule.root={data}",
          "dataset.datamodule.test_motion_pairs=null", *EVAL_FAST],
         tmp_path / "single", "eval", data_dir=data,
-    )
-    assert run_eval(single) == pytest.approx(results)
+    ))
+    seg_keys = ("AP", "PQ", "F1", "Pre", "Rec", "mIoU", "RI")
+    assert {k: single[k] for k in seg_keys} == pytest.approx({k: results[k] for k in seg_keys})
+    assert single["EPE3D"] != pytest.approx(results["EPE3D"])
 
 
 def read_epoch_losses(run_dir: Path) -> list[float]:

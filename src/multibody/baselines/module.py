@@ -19,15 +19,13 @@ import numpy as np
 import torch
 
 from multibody.baselines.common import ClusteringBaseline, labels_to_masks
+from multibody.data.common import PairDataModule
 from multibody.metrics import SceneFlowMetrics, SegmentationMetrics
 
 
 class ClusteringModel(L.LightningModule):
     """Evaluates ``baseline`` on the test split; no trainable parameters."""
 
-    #: a baseline's flow is its input flow, scored on the pairs it segments: eval.py drops a
-    #: DataModule's test_motion_pairs loader for it
-    scores_motion_pairs = False
 
     def __init__(
         self,
@@ -60,14 +58,21 @@ class ClusteringModel(L.LightningModule):
         return torch.from_numpy(masks).to(pc1.device)
 
     def test_step(self, batch: dict[str, Any], batch_idx: int, dataloader_idx: int = 0) -> None:
-        if dataloader_idx > 0:  # the motion pairs' loader (see scores_motion_pairs)
+        # With a DataModule's test_motion_pairs, loader 0 holds the segmentation pairs and
+        # loader 1 the pairs on which flow is scored: the baseline's input flow is then scored
+        # on the pairs a learned model's cold_EPE3D is, so the two compare.
+        loaders = self._trainer.test_dataloaders if self._trainer is not None else None
+        separate = isinstance(loaders, list | tuple) and len(loaders) > 1
+        name = PairDataModule.TEST_MOTION if separate and dataloader_idx == 1 else "test"
+        flow = self.flow_source(batch, self.trainer.datamodule.dataset(name))
+        if not separate or dataloader_idx == 1:
+            self.flow_metrics.update(flow.to(batch["flow"]), batch["flow"])
+        if dataloader_idx > 0:
             return
-        flow = self.flow_source(batch, self.trainer.datamodule.dataset("test"))
         masks = self.segment_batch(batch["pc1"], flow)
         if self.mask_postprocess is not None:
             masks = self.mask_postprocess(batch["pc1"].to(masks), masks)
         self.seg_metrics.update_from_batch(masks, batch)
-        self.flow_metrics.update(flow.to(batch["flow"]), batch["flow"])
 
     def on_test_epoch_end(self) -> None:
         results = {**self.seg_metrics.compute(), **self.flow_metrics.compute()}

@@ -223,8 +223,6 @@ def run_eval(cfg: DictConfig) -> dict[str, float]:
             f"model {choice('model')} has trainable weights: pass ckpt_path=PATH "
             "(a checkpoint written by train.py)"
         )
-    if not getattr(model, "scores_motion_pairs", True):
-        datamodule.test_motion_pairs = None  # no second loader to read for nothing
     trainer.test(
         model,
         datamodule=datamodule,
