@@ -13,7 +13,13 @@ from scipy.spatial import cKDTree
 
 from multibody.data.ogc import OGCDRDataModule, OGCDRDataset, pose_flow
 from multibody.data.synthetic.furniture import FURNITURE_KINDS, make_furniture
-from multibody.data.synthetic.rooms import build_room, camera_eye, generate, generate_single_view
+from multibody.data.synthetic.rooms import (
+    _split_scenes,
+    build_room,
+    camera_eye,
+    generate,
+    generate_single_view,
+)
 from multibody.data.synthetic.sampling import raycasting_scene
 from tests.data_fixtures import first_train_batch
 
@@ -163,3 +169,12 @@ def test_datamodule_generates_on_first_use(tmp_path: Path) -> None:
     batch = first_train_batch(dm)
     assert batch["pc1"].shape == (2, 2048, 3) and batch["segm1"].dtype == torch.int64
     assert batch["flow"].abs().sum() > 0
+
+
+def test_validation_share_moves_training_scenes_only():
+    names = [f"04_{i:06d}" for i in range(60)]
+    small = _split_scenes(names, (0.75, 0.05, 0.2), np.random.default_rng(0))
+    large = _split_scenes(names, (0.65, 0.15, 0.2), np.random.default_rng(0))
+    assert large["test"] == small["test"]
+    assert set(small["val"]) < set(large["val"]) and set(large["train"]) < set(small["train"])
+    assert (len(small["val"]), len(large["val"])) == (3, 9)

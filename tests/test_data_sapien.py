@@ -239,6 +239,7 @@ def test_dataset_config_instantiates(name, fixture_root, tmp_path):
     assert scale == {
         "num_points": 512,
         "radius": 0.2,
+        "neighbor_spread": 1,
         "rms_radius": 0.3,
         "num_slots": 8,
         "up_axis": 1,

@@ -18,9 +18,6 @@ tags: [demo]
 model:
   loss:
     merge_weight: 1.0
-  module:
-    optimizer:
-      lr: 1.0e-3
 
 trainer:
   max_epochs: 11

@@ -18,7 +18,11 @@ module:
   optimizer:
     _target_: torch.optim.Adam
     _partial_: true
-    lr: 2.0e-4
+    # OGC's learning rate (the paper's authors: 2e-4, which conf/study/reproduce_full.yaml
+    # keeps). At CPU budgets 2e-4 underfits: generated complete rooms, ours_sup, 4 epochs,
+    # test AP 49.3 against 38.3 (docs/scenes.md); articulated ours_sup 39.1 against 34.7,
+    # ours_unsup level (docs/findings.md)
+    lr: 1.0e-3
   scheduler:
     _target_: multibody.training.schedules.sample_step_decay
     _partial_: true

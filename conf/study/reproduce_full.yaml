@@ -9,7 +9,10 @@ seeds: 3
 other_seeds: 3
 
 overrides:
-  train: []
+  train:
+    # the authors' learning rate with their training length (conf/model/ours_unsup.yaml
+    # explains the default's 1e-3)
+    - model.module.optimizer.lr=2.0e-4
   datasets:
     articulated:
       - dataset.datamodule.root=${paths.data_dir}/repro_full/articulated

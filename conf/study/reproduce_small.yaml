@@ -35,12 +35,9 @@ overrides:
     # (docs/findings.md, Evaluation, the small study at the demo's learning rate)
     - test_ckpt=last
   train_datasets:
-    # 4 epochs of the demo's 504 pairs take ~3.3 minutes here; at the demo's learning rate
-    # (conf/experiment/demo.yaml) instead of the model configs' 2e-4: ours_sup 39.1 against
-    # 34.7 AP, ours_unsup level (22.1 / 21.9, within its seed spread; docs/findings.md)
+    # 4 epochs of the demo's 504 pairs take ~3.3 minutes here
     articulated:
       - trainer.max_time=00:00:04:00
-      - model.module.optimizer.lr=1.0e-3
     # 4 epochs of 108 pairs: about 2.5 (ours_sup) to 3.5 (ours_unsup) minutes on the reference
     # machine, from the 2026-12-17 run at half the pairs
     rooms:

@@ -310,6 +310,9 @@ def _split_scenes(
 ) -> dict[str, list[str]]:
     """Random train/val/test partition by ``fractions``, at least one scene in each.
 
+    The test scenes are the last of one permutation, so they do not depend on the validation
+    share: raising it only moves training scenes to validation.
+
     Fewer than three scenes cannot be partitioned: then every split lists all of them, so that
     smoke-test sized sets still load.
     """
@@ -332,7 +335,7 @@ def generate(
     seed: int,
     num_points: int = 2048,
     dense_points: int = 30000,
-    split_fractions: tuple[float, float, float] = (0.75, 0.05, 0.2),
+    split_fractions: tuple[float, float, float] = (0.65, 0.15, 0.2),
     flow_method: str = "flowstep3d",
     flow_noise: Mapping[str, float] | None = None,
     room: Mapping[str, Any] | None = None,
@@ -345,6 +348,9 @@ def generate(
     :data:`SINGLE_VIEW_FLOW_ERRORS`); ``room``: of :func:`build_room`.
     ``single_view`` renders the same rooms (same seed) with one depth camera (OGC-DRSV),
     ``camera`` holding keyword arguments of :func:`sample_single_view` (distance, fov, ...).
+    ``split_fractions``: train / val / test. OGC-DR validates on 5 % of its scenes; 5 % of a
+    few dozen generated rooms is two or three, too few to choose a checkpoint by (three
+    different models once scored the same validation AP), so 15 % here.
     """
     if camera is not None and not single_view:
         raise ValueError("rooms.generate: camera settings need single_view=True")
