@@ -361,8 +361,9 @@ def document(cfg: DictConfig, runs: dict[RunKey, Run], baseline: Run | None,
            "once on every pair by `scripts/export_flow.py` (overrides "
            + (", ".join(f"`{o}`" for o in flow.export) or "none")
            + ") in place of the generated flow"
-           + (f"; EPE3D {baseline.metrics['EPE3D']:.4f} on the test pairs ({cfg.baseline_name}'s "
-              "metrics.json)" if baseline and "EPE3D" in baseline.metrics else "")]
+           + (f"; EPE3D {baseline.metrics['EPE3D']:.4f} ({cfg.baseline_name}'s "
+              "metrics.json, on the dataset's motion pairs)"
+              if baseline and "EPE3D" in baseline.metrics else "")]
           if (flow := exported_flow(cfg)) else []),
         f"- The unfinished training runs (then the retests) are started {cfg.side_by_side} at a "
         "time at one thread each, in the order of the commands below; one-thread training is "

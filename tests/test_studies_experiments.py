@@ -49,7 +49,9 @@ def choices_of(experiment: str) -> list[str]:
         else:
             (key, value), = entry.items()
             choices.append(f"{key.removeprefix('override /')}={value}")
-    return [*choices, *OLD_VALUES.get(experiment, [])]
+    # the values an experiment sets itself (one that only chooses builds on another's)
+    own_values = OLD_VALUES.get(experiment, []) if set(cfg) - {"defaults"} else []
+    return [*choices, *own_values]
 
 
 def with_choices_spelled_out(overrides: tuple[str, ...]) -> list[str]:

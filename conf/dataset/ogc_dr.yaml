@@ -37,11 +37,7 @@ scale:
   # generated complete rooms (0.06: 42, 0.1: over 100); mean point spacing 0.016.
   radius: 0.08
   # a layer's neighbours spread over the ball's nearest neighbor_spread x neighbors points
-  # (1: the nearest; models/epn.py). The nearest 24 of the ~77 points a ball holds reach 0.042 /
-  # 0.058 / 0.084 at the three levels, spread over 96 0.074 / 0.107 / 0.154, about the radii:
-  # the stacked reach then covers an object (median extent 0.29). Tuned on the generated
-  # complete rooms, ours_sup (docs/scenes.md): test AP 49.3 against 47.8, 55.2 against 50.1
-  # with postprocess=split_components (one seed each).
+  # (1: the nearest; models/epn.py); 4 as on the generated rooms (conf/dataset/rooms.yaml)
   neighbor_spread: 4
   num_slots: 8
   up_axis: 1

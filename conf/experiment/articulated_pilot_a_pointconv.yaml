@@ -9,11 +9,6 @@
 # The study adds its size's data and budget (conf/study/reproduce_<size>.yaml).
 #   python train.py experiment=articulated_pilot_a_pointconv
 defaults:
-  - override /dataset: articulated
-  - override /model: ours_sup
+  # the first-frame pairs of articulated_pilot_a_epn, with this row's net
+  - articulated_pilot_a_epn
   - override /model/net: pointconv
-
-dataset:
-  datamodule:
-    view_pairs: [[0, 1]]
-    train_view_pairs: [[0, 1]]

@@ -6,11 +6,6 @@
 # checkpoint and adds its size's data.
 #   python eval.py experiment=articulated_pilot_a_pointconv_so3 ckpt_path=<that checkpoint>
 defaults:
-  - articulated_pilot_a_pointconv_all
-
-dataset:
-  datamodule:
-    eval_augmentation:
-      _target_: multibody.data.common.Augmentation
-      rotation: so3
-      up_axis: ${dataset.scale.up_axis}
+  # the rotated test pairs of articulated_pilot_a_epn_so3, with this row's net
+  - articulated_pilot_a_epn_so3
+  - override /model/net: pointconv

@@ -7,7 +7,8 @@
 # (252 steps, at most 4 minutes): enough for the unsupervised objective to start training (its
 # smoothness term switches on at step 125), which the 20-object, 60-step budget of the first
 # version never reached. Rooms and traffic: 24 rooms, 20 street scans of 2048 points, 4 epochs
-# (the rooms at most 6 minutes: both directions of each pair, 108 pairs, since the loader audit;
+# (the rooms at most 6 minutes: both directions of each pair since the loader audit, 108
+# pairs of 18 training rooms, 90 of 15 since the rooms validate on 15 % of their scenes;
 # 2 minutes stopped them after 2 epochs, before the consensus of epoch 2 acted; the street
 # scans at most 2). 3 seeds for the Table 2 learned rows, 1 for the others. The numbers show
 # the method's behaviour at this budget, not the paper's.
@@ -38,7 +39,8 @@ overrides:
     # 4 epochs of the demo's 504 pairs take ~3.3 minutes here
     articulated:
       - trainer.max_time=00:00:04:00
-    # 4 epochs of 108 pairs: about 2.5 (ours_sup) to 3.5 (ours_unsup) minutes on the reference
+    # 4 epochs of 108 pairs (90 on rooms generated since the 15 % validation share): about
+    # 2.5 (ours_sup) to 3.5 (ours_unsup) minutes on the reference
     # machine, from the 2026-12-17 run at half the pairs
     rooms:
       - trainer.max_time=00:00:06:00

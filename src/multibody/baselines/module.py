@@ -1,12 +1,13 @@
 """``ClusteringModel``: a training-free baseline wrapped as a LightningModule for ``eval.py``.
 
 ``trainer.test(model, datamodule)`` runs :meth:`ClusteringModel.test_step` on each batch: the
-cold-start flow from ``flow_source(batch, datamodule.dataset("test"))`` (docs/contracts.md),
-one ``baseline.segment`` call per frame, hard one-hot masks with the largest clusters first
+cold-start flow from ``flow_source(batch, dataset)`` (docs/contracts.md), one
+``baseline.segment`` call per frame, hard one-hot masks with the largest clusters first
 (clusters beyond ``num_slots`` merged into the last slot, so masks are always (B, N, S)), and
-the segmentation and flow metrics. The flow metrics score the flow the baseline clustered on,
-i.e. the cold-start flow. At epoch end ``test/AP`` etc. are logged and kept in
-``test_results`` (the flat dict that ``metrics.json`` gets).
+the segmentation and flow metrics. The flow metrics score the cold-start flow itself, on the
+DataModule's ``test_motion_pairs`` where it sets them (its second test loader, as a learned
+model's ``cold_EPE3D``), else on the segmentation pairs. At epoch end ``test/AP`` etc. are
+logged and kept in ``test_results`` (the flat dict that ``metrics.json`` gets).
 """
 
 from __future__ import annotations
@@ -25,7 +26,6 @@ from multibody.metrics import SceneFlowMetrics, SegmentationMetrics
 
 class ClusteringModel(L.LightningModule):
     """Evaluates ``baseline`` on the test split; no trainable parameters."""
-
 
     def __init__(
         self,

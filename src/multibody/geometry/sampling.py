@@ -175,9 +175,9 @@ def ball_query(
     depend on the order of the support points (up to exact ties), so a rotation of the cloud
     selects the same neighbours.
     """
-    if radius <= 0 or nsample < 1 or spread < 1:
-        raise ValueError(f"ball_query: need radius > 0, nsample >= 1 and spread >= 1, got "
-                         f"{radius}, {nsample}, {spread}")  # fmt: skip
+    if radius <= 0 or nsample < 1 or not isinstance(spread, int) or spread < 1:
+        raise ValueError(f"ball_query: need radius > 0, nsample >= 1 and an integer spread >= 1, "
+                         f"got {radius}, {nsample}, {spread!r}")  # fmt: skip
     k = min(nsample * spread, support.shape[1])
     dist, idx = knn(query, support, k)
     valid = dist < radius

@@ -442,8 +442,9 @@ class PointConvStack(nn.Module):
         neighbor_spread: int = 1,
     ) -> None:
         super().__init__()
-        if neighbor_spread < 1:
-            raise ValueError(f"backbone: neighbor_spread must be >= 1, got {neighbor_spread}")
+        if not isinstance(neighbor_spread, int) or neighbor_spread < 1:
+            raise ValueError(f"backbone: neighbor_spread must be an integer >= 1, got "
+                             f"{neighbor_spread!r}")
         self.neighbor_spread = neighbor_spread
         if radius <= 0 or kernel_ratio <= 0 or sigma_ratio <= 0:
             raise ValueError(
