@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from multibody.baselines.common import ClusteringBaseline, labels_to_masks
-from multibody.data.common import PairDataModule
+from multibody.data.common import loader_role
 from multibody.metrics import SceneFlowMetrics, SegmentationMetrics
 
 
@@ -58,16 +58,13 @@ class ClusteringModel(L.LightningModule):
         return torch.from_numpy(masks).to(pc1.device)
 
     def test_step(self, batch: dict[str, Any], batch_idx: int, dataloader_idx: int = 0) -> None:
-        # With a DataModule's test_motion_pairs, loader 0 holds the segmentation pairs and
-        # loader 1 the pairs on which flow is scored: the baseline's input flow is then scored
-        # on the pairs a learned model's cold_EPE3D is, so the two compare.
-        loaders = self._trainer.test_dataloaders if self._trainer is not None else None
-        separate = isinstance(loaders, list | tuple) and len(loaders) > 1
-        name = PairDataModule.TEST_MOTION if separate and dataloader_idx == 1 else "test"
-        flow = self.flow_source(batch, self.trainer.datamodule.dataset(name))
-        if not separate or dataloader_idx == 1:
+        # the input flow is scored where a learned model scores its cold_EPE3D, so the two
+        # compare
+        role = loader_role(self._trainer, dataloader_idx)
+        flow = self.flow_source(batch, self.trainer.datamodule.dataset(role.dataset))
+        if role.motion:
             self.flow_metrics.update(flow.to(batch["flow"]), batch["flow"])
-        if dataloader_idx > 0:
+        if not role.segmentation:
             return
         masks = self.segment_batch(batch["pc1"], flow)
         if self.mask_postprocess is not None:

@@ -22,7 +22,7 @@ import zipfile
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import lightning as L
 import numpy as np
@@ -376,6 +376,25 @@ class ResumableDataLoader(DataLoader):
         for batch in super().__iter__():
             self.batches_done += 1
             yield batch
+
+
+class LoaderRole(NamedTuple):
+    """What a test batch is scored for, and the dataset it comes from."""
+
+    segmentation: bool
+    motion: bool
+    dataset: str
+
+
+def loader_role(trainer: L.Trainer | None, dataloader_idx: int) -> LoaderRole:
+    """The role of test loader ``dataloader_idx``: with a DataModule's ``test_motion_pairs``
+    (:meth:`PairDataModule.test_splits`), loader 0 holds the segmentation pairs and loader 1
+    the pairs on which flow and motion are scored; otherwise the one loader serves both."""
+    loaders = trainer.test_dataloaders if trainer is not None else None
+    separate = isinstance(loaders, list | tuple) and len(loaders) > 1
+    motion_loader = separate and dataloader_idx == 1
+    return LoaderRole(segmentation=dataloader_idx == 0, motion=not separate or motion_loader,
+                      dataset=PairDataModule.TEST_MOTION if motion_loader else "test")
 
 
 class PairDataModule(L.LightningDataModule):

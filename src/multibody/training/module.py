@@ -9,7 +9,7 @@ import lightning as L
 import torch
 from torch import nn
 
-from multibody.data.common import PairDataModule
+from multibody.data.common import loader_role
 from multibody.flow import FlowMemory
 from multibody.geometry.kabsch import weighted_kabsch
 from multibody.geometry.rotations import invert_rigid, rigid_flow
@@ -282,14 +282,9 @@ class MultibodyModule(L.LightningModule):
         self._log_epoch("val")
 
     def test_step(self, batch: dict, batch_idx: int, dataloader_idx: int = 0) -> None:
-        # with test_motion_pairs, loader 0 holds the segmentation pairs and loader 1 the pairs
-        # on which flow and motion are scored (PairDataModule)
-        loaders = self._trainer.test_dataloaders if self._trainer is not None else None
-        separate = isinstance(loaders, list | tuple) and len(loaders) > 1
-        motion_loader = separate and dataloader_idx == 1
-        self._evaluate(batch, "test", seg=dataloader_idx == 0,
-                       motion=not separate or motion_loader,
-                       dataset=PairDataModule.TEST_MOTION if motion_loader else "test")
+        role = loader_role(self._trainer, dataloader_idx)
+        self._evaluate(batch, "test", seg=role.segmentation, motion=role.motion,
+                       dataset=role.dataset)
 
     def on_test_epoch_end(self) -> None:
         self.test_results = self._log_epoch("test")
