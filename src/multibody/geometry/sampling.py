@@ -163,7 +163,8 @@ def ball_query(
 
     query: (B, P, 3), support: (B, N, 3) -> idx (B, P, nsample) long, valid (B, P, nsample) bool.
 
-    ``spread`` > 1 widens the reach at the same cost: of the ``spread * nsample`` nearest
+    ``spread`` > 1 widens the reach with the same number of neighbours (only the search
+    keeps more candidates): of the ``spread * nsample`` nearest
     points, those inside the ball are ranked by distance and ``nsample`` of them are taken
     at evenly spaced ranks (always the nearest, then outwards), so the selection spans the
     whole ball instead of its innermost ``nsample`` points. With ``spread`` 1 it is the

@@ -417,7 +417,8 @@ class PointConvStack(nn.Module):
             the budget configs use the coarsest level only.
         neighbor_spread: a layer's ``neighbors`` are spread evenly by distance rank over
             the ball's nearest ``neighbor_spread x neighbors`` points (1: the nearest), which
-            widens its reach at the same cost where the ball holds more points than that.
+            widens its reach at the same convolution cost where the ball holds more points than
+            that (the neighbour search keeps the larger candidate set).
         negative_slope, norm_eps: leaky ReLU slope and InstanceNorm epsilon.
         fused: use the chunked conv kernels and the fused norm + activation (speed only; the
             plain autograd composition, ``False``, computes the same to rounding).
