@@ -6,8 +6,10 @@ probe, or a model-size count) and its run directory. Resume rules, shared by eve
 
 - a job is done when its ``metrics.json`` exists and its ``job.json`` (written by the runner
   after the run) records this job's command: a run of an older plan (other budgets, data or
-  seeds) is not reported under the new command; an evaluation of a trained network must also
-  be newer than the training run whose checkpoint it tests;
+  seeds) is not reported under the new command, nor is a run whose recorded config
+  (``.hydra/config.yaml``) differs from what its command composes now (``conf/`` edited since);
+  an evaluation of a trained network must also be newer than the training run whose checkpoint
+  it tests;
 - an unfinished training run continues from its last checkpoint (``ckpt_path=last``, as
   train.py's crash recovery: docs/reliability.md) when its folder holds a killed start of the
   same job; any other unfinished run directory is cleared and its job run from the start;
@@ -21,6 +23,7 @@ dozens of short runs; side by side, each job is its command in a process of one 
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import json
 import os
@@ -65,6 +68,16 @@ COMPLEXITY_SCRIPT = PROJECT_ROOT / "benchmarks" / "complexity.py"
 def task_config(cfg: DictConfig) -> DictConfig:
     """A composed run config as ``.hydra/config.yaml`` holds it: all but ``hydra``."""
     return OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
+
+
+@functools.cache
+def composed_task(kind: str, overrides: tuple[str, ...], run_dir: Path) -> dict[str, Any]:
+    """What ``.hydra/config.yaml`` of a run of ``kind`` with ``overrides`` in ``run_dir`` holds
+    (unresolved), less ``ckpt_path``. Cached: a study's documents ask each job several times,
+    and ``conf/`` does not change while a study runs."""
+    task = task_config(compose_run(kind, overrides, run_dir))
+    task.pop("ckpt_path", None)
+    return OmegaConf.to_container(task, resolve=False)
 
 
 def is_time_cap(override: str) -> bool:
@@ -137,24 +150,32 @@ class Job:
         resume's ``ckpt_path=last``) and composed config of this job now. A start of another
         plan, or of configs edited since, holds another network and flow memory, so it is
         cleared and run from the start instead."""
-        folder = self.run_dir / ".hydra"
         if (self.kind != "train" or not (self.run_dir / "checkpoints" / "last.ckpt").is_file()
                 or (self.run_dir / "failed.txt").exists()):
             return False
         try:
-            # unresolved: the files hold interpolations of the run's own config
-            recorded = OmegaConf.to_container(OmegaConf.load(folder / "overrides.yaml"),
-                                              resolve=False)
-            recorded_config = OmegaConf.load(folder / "config.yaml")
+            # unresolved: the file holds interpolations of the run's own config
+            recorded = OmegaConf.to_container(
+                OmegaConf.load(self.run_dir / ".hydra" / "overrides.yaml"), resolve=False)
         except (OSError, yaml.YAMLError):  # missing, or a write that the kill cut short
             return False
         if [str(o) for o in recorded if str(o) != RESUME] != list(self.overrides):
             return False
-        task = task_config(compose_run(self.kind, self.overrides, self.run_dir))
-        for composed in (task, recorded_config):
-            composed.pop("ckpt_path", None)
-        return (OmegaConf.to_container(task, resolve=False)
-                == OmegaConf.to_container(recorded_config, resolve=False))
+        return self.config_is_current()
+
+    def config_is_current(self) -> bool:
+        """Whether the folder's ``.hydra/config.yaml`` (what the run ran) is the config this
+        job composes now, ``ckpt_path`` aside: the same command after an edit of ``conf/``
+        (a new default) is another run. Kinds without a Hydra config always are."""
+        if self.kind not in ("train", "eval"):
+            return True
+        try:
+            recorded = OmegaConf.load(self.run_dir / ".hydra" / "config.yaml")
+        except (OSError, yaml.YAMLError):  # missing, or a write that a kill cut short
+            return False
+        recorded.pop("ckpt_path", None)
+        return (composed_task(self.kind, self.overrides, self.run_dir)
+                == OmegaConf.to_container(recorded, resolve=False))
 
     def finished(self) -> bool:
         """Whether the folder holds a finished run (of any plan)."""
@@ -166,7 +187,7 @@ class Job:
 
     def is_done(self) -> bool:
         """Finished as planned now (module docstring)."""
-        if not (self.finished() and self.of_this_plan()):
+        if not (self.finished() and self.of_this_plan() and self.config_is_current()):
             return False
         if self.checkpoint_of is None:
             return True

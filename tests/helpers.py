@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 import torch
@@ -16,6 +17,7 @@ from omegaconf import DictConfig, open_dict
 from multibody.data.generate import generate
 from multibody.models import EPNBackbone, EquivariantMotionHead, InvariantSegHead, MultibodyNet
 from multibody.training.pipeline import run_train
+from studies.jobs import compose_run, save_hydra_files
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf"
@@ -133,3 +135,9 @@ def seeded_rotation(seed: int) -> torch.Tensor:
     gen = torch.Generator().manual_seed(seed)
     q, _ = torch.linalg.qr(torch.randn(3, 3, generator=gen, dtype=torch.float64))
     return q * torch.det(q).sign()
+
+
+def record_run_config(kind: str, overrides: Sequence[str], run_dir: Path) -> None:
+    """``.hydra/`` as a study's run of ``kind`` with ``overrides`` writes it (its config as
+    composed now), for a fake finished run that the study runner must take as done."""
+    save_hydra_files(compose_run(kind, overrides, run_dir), overrides, run_dir)

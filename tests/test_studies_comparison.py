@@ -13,7 +13,7 @@ import studies.provenance as provenance
 from studies import comparison, jobs
 from studies.__main__ import main as run_study
 from studies.config import STUDY_DIR, load_study, study_names
-from tests.helpers import ROOT
+from tests.helpers import ROOT, record_run_config
 
 SCORES = {"PQ": 0.4, "F1": 0.5, "Pre": 0.6, "Rec": 0.5, "mIoU": 0.4, "RI": 0.7}
 COMPARISONS = [n for n in study_names() if load_study(n).kind == "comparison"]
@@ -41,6 +41,7 @@ def write_metrics(run_dir, ap, val=()):
 def finish(job, ap, val=(), resumed=False):
     """``job`` finished by the runner with test AP ``ap``."""
     job.run_dir.mkdir(parents=True, exist_ok=True)
+    record_run_config(job.kind, job.overrides, job.run_dir)
     write_metrics(job.run_dir, ap, val)
     jobs.record_finish(job, resumed, 60.0)
 
@@ -59,8 +60,12 @@ class FakeProcess:
 
     def __init__(self, command, **kwargs):
         FakeProcess.launched.append(command)
-        run_dir = next(a.split("=", 1)[1] for a in command if a.startswith("hydra.run.dir="))
-        write_metrics(jobs.Path(run_dir), 0.5)
+        run_dir = jobs.Path(next(a.split("=", 1)[1] for a in command
+                                 if a.startswith("hydra.run.dir=")))
+        overrides = [a for a in command[2:]
+                     if not a.startswith(("hydra.run.dir=", "ckpt_path="))]
+        record_run_config(jobs.Path(command[1]).stem, overrides, run_dir)
+        write_metrics(run_dir, 0.5)
         self.returncode = 0
 
     def poll(self):

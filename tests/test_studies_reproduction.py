@@ -18,7 +18,7 @@ from multibody.data.sapien import SapienDataModule
 from multibody.motion.matching import gt_masks
 from studies.__main__ import main as reproduce
 from studies.config import load_study
-from studies.jobs import estimate_seconds, last_wins, unique_jobs
+from studies.jobs import estimate_seconds, is_time_cap, last_wins, unique_jobs
 from studies.report import Row
 from studies.reproduction import GROUPS, Planner
 from studies.reproduction_document import (
@@ -30,6 +30,7 @@ from studies.reproduction_document import (
     metric_table,
     within_spread,
 )
+from tests.helpers import record_run_config
 
 #: every section the document must have when all groups run
 SECTIONS = (
@@ -237,6 +238,7 @@ def test_a_run_of_another_plan_or_an_eval_of_an_older_checkpoint_is_not_done(tmp
 
     def finish(job: Job, finished: str) -> None:
         job.run_dir.mkdir(parents=True, exist_ok=True)
+        record_run_config(job.kind, job.overrides, job.run_dir)
         (job.run_dir / "metrics.json").write_text("{}")
         record = {"command": job.command(), "plan": job.command(), "finished": finished}
         (job.run_dir / "job.json").write_text(json.dumps(record))
@@ -246,13 +248,13 @@ def test_a_run_of_another_plan_or_an_eval_of_an_older_checkpoint_is_not_done(tmp
     assert train.is_done()
     longer = Job("train", "d", "ours_unsup", 10, ("trainer.max_epochs=8",), tmp_path / "t")
     assert not longer.is_done()
-    evaluation = Job("eval", "d", "ours_unsup_so3", 10, ("x=1",), tmp_path / "e",
+    evaluation = Job("eval", "d", "ours_unsup_so3", 10, ("seed=1",), tmp_path / "e",
                      checkpoint_of=train.run_dir)  # fmt: skip
     finish(evaluation, "2026-01-01T00:00:05+00:00")
     assert evaluation.is_done()
     # a new budget retrains the network: its evaluation is redone with it, though it is still
     # newer than the old training run while the plan is made
-    longer_eval = Job("eval", "d", "ours_unsup_so3", 10, ("x=1",), tmp_path / "e",
+    longer_eval = Job("eval", "d", "ours_unsup_so3", 10, ("seed=1",), tmp_path / "e",
                       checkpoint_of=longer.run_dir)  # fmt: skip
     assert longer_eval.is_done()
     assert jobs_to_run([longer, longer_eval]) == [longer, longer_eval]
@@ -260,6 +262,13 @@ def test_a_run_of_another_plan_or_an_eval_of_an_older_checkpoint_is_not_done(tmp
     finish(train, "2026-01-02T00:00:00+00:00")  # retrained after the evaluation
     assert not evaluation.is_done()
     assert jobs_to_run([train, evaluation]) == [evaluation]
+    # the same command after an edit of conf/ (here: the recorded config had another budget)
+    recorded = train.run_dir / ".hydra" / "config.yaml"
+    config = recorded.read_text()
+    recorded.write_text(config.replace("max_epochs: 4", "max_epochs: 5"))
+    assert not train.is_done() and jobs_to_run([train]) == [train]
+    recorded.write_text(config)
+    assert train.is_done()
     (train.run_dir / "job.json").unlink()  # a training run without its record
     assert not train.is_done() and not evaluation.is_done()
 
@@ -364,6 +373,7 @@ def test_document_names_runs_tested_before_the_strategy_acted(tmp_path):
     def trained(row: str, epoch: int) -> Job:
         job = Job("train", "d", row, 10, (), tmp_path / row)
         job.run_dir.mkdir(parents=True)
+        record_run_config(job.kind, job.overrides, job.run_dir)
         (job.run_dir / "metrics.json").write_text(json.dumps({"AP": 0.2, "tested_epoch": epoch}))
         (job.run_dir / "job.json").write_text(json.dumps({"plan": job.command()}))
         return job
@@ -383,12 +393,11 @@ def test_document_names_runs_their_time_cap_stopped_and_the_plan_can_drop_the_ca
     from studies.reproduction_document import time_cap_note
 
     def trained(row: str, cap: str = "trainer.max_time=00:00:06:00", **metrics: float) -> Job:
-        job = Job("train", "rooms", row, 10, (cap,), tmp_path / row)
+        job = Job("train", "rooms", row, 10, (cap, "trainer.max_epochs=4"), tmp_path / row)
         log = job.run_dir / "csv" / "version_0"
         log.mkdir(parents=True)
         (log / "metrics.csv").write_text("epoch,train/loss_epoch\n0,1.0\n1,0.9\n")
-        (job.run_dir / ".hydra").mkdir()
-        (job.run_dir / ".hydra" / "config.yaml").write_text("trainer:\n  max_epochs: 4\n")
+        record_run_config(job.kind, job.overrides, job.run_dir)
         (job.run_dir / "metrics.json").write_text(json.dumps({"AP": 0.2, **metrics}))
         (job.run_dir / "job.json").write_text(json.dumps({"plan": job.command()}))
         return job
@@ -402,8 +411,8 @@ def test_document_names_runs_their_time_cap_stopped_and_the_plan_can_drop_the_ca
     assert time_cap_note([old]) == []
     uncapped = trained("abl_global", cap="seed=10", time_limit_reached=0.0)
     assert "none (`time_caps=false`)" in time_cap_note([uncapped])[0]
-    deleted = trained("abl_no_se3", cap="~trainer.max_time", time_limit_reached=0.0)
-    assert "none (`time_caps=false`)" in time_cap_note([deleted])[0]
+    # deleting the cap is no cap (not composed here: the trainer config sets max_time null)
+    assert not is_time_cap("~trainer.max_time") and is_time_cap("++trainer.max_time=00:01:00")
     forced = trained("abl_flow_current", cap="++trainer.max_time=00:00:06:00",
                      time_limit_reached=0.0)
     assert "no run reached its cap" in time_cap_note([forced])[0]
