@@ -93,9 +93,9 @@ def test_consensus_weights_change_the_loss():
     pts, masks, rot, trans = two_part_scene()
     target = pts + rigid_flow(pts, masks, rot, trans)
     target[0, 0] += torch.tensor([2.0, 0, 0])  # a flow outlier
-    consensus = ConsensusReweighting(tau=2.0, warmup_epochs=0, motions="head")
+    consensus = ConsensusReweighting(tau=2.0, warmup_epochs=0)
     consensus.active = True
-    beta = consensus(pts, target, masks, rot, trans)
+    beta = consensus(pts, target, rot, trans)
     assert beta.shape == (1, 8, 2)
     assert beta[0, 0, 0] < 0.05 and beta[0, 1, 0] == pytest.approx(1.0, abs=1e-5)
     plain = dynamic_loss(pts, target, masks, rot, trans)
@@ -124,33 +124,14 @@ def test_consensus_weights_each_slots_term_by_that_slots_own_motion():
     pts, masks, rot, trans = two_part_scene()
     target = pts + rigid_flow(pts, masks, rot, trans)
     target[0, 0] += torch.tensor([5.0, 0, 0])  # a flow outlier
-    consensus = ConsensusReweighting(tau=2.0, warmup_epochs=0, motions="head")
+    consensus = ConsensusReweighting(tau=2.0, warmup_epochs=0)
     consensus.active = True
-    beta = consensus(pts, target, masks, rot, trans)
+    beta = consensus(pts, target, rot, trans)
     assert beta.shape == (1, 8, 2)
     own = masks[0, 1:].argmax(-1, keepdim=True)
     assert torch.allclose(beta[0, 1:].gather(-1, own), torch.ones(7, 1), atol=1e-5)
     assert (beta[0, 1:].gather(-1, 1 - own) < 0.05).all()
     assert (beta[0, 0] < 0.05).all()
-
-
-def test_flow_consensus_measures_the_flow_against_each_slots_own_fit_of_it():
-    """motions="flow": beta comes from the slots' robust Kabsch fits of the flow over the
-    masks, whatever the head says; a flow outlier is left out of its slot's fit and loses its
-    weight, the other points keep theirs in their own slot."""
-    pts, masks, rot, trans = two_part_scene()
-    target = pts + rigid_flow(pts, masks, rot, trans)
-    target[0, 0] += torch.tensor([5.0, 0, 0])  # a flow outlier
-    consensus = ConsensusReweighting(tau=2.0, warmup_epochs=0, neighbours=1)
-    consensus.active = True
-    wrong_rot = torch.eye(3).expand(1, 2, 3, 3)
-    beta = consensus(pts, target, masks, wrong_rot, torch.zeros(1, 2, 3))
-    assert torch.equal(beta, consensus(pts, target, masks, rot, trans))
-    own = masks[0, 1:].argmax(-1, keepdim=True)
-    assert torch.allclose(beta[0, 1:].gather(-1, own), torch.ones(7, 1), atol=1e-4)
-    assert (beta[0, 1:].gather(-1, 1 - own) < 0.05).all() and (beta[0, 0] < 0.05).all()
-    with pytest.raises(ValueError, match="motions"):
-        ConsensusReweighting(motions="oracle")
 
 
 def test_consensus_inactive_during_warmup():
@@ -161,14 +142,14 @@ def test_consensus_inactive_during_warmup():
 
     consensus.on_train_epoch_start(FakeTrainer(), None)
     pts, masks, rot, trans = two_part_scene()
-    assert consensus(pts, pts, masks, rot, trans) is None
+    assert consensus(pts, pts, rot, trans) is None
     FakeTrainer.current_epoch = 2
     consensus.on_train_epoch_start(FakeTrainer(), None)
-    assert consensus(pts, pts, masks, rot, trans) is not None
+    assert consensus(pts, pts, rot, trans) is not None
     # a run resumed mid-epoch after the warm-up starts with consensus on (no epoch start)
     resumed = ConsensusReweighting(tau=1.0, warmup_epochs=2)
     resumed.on_train_start(FakeTrainer(), None)
-    assert resumed(pts, pts, masks, rot, trans) is not None
+    assert resumed(pts, pts, rot, trans) is not None
 
 
 def test_smoothness_zero_for_constant_masks_and_penalises_salt_noise():

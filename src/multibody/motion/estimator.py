@@ -33,35 +33,6 @@ from multibody.motion.matching import align_slots
 METHODS = ("kabsch", "icp", "oa_icp")
 
 
-@torch.no_grad()
-def flow_motions(
-    pc1: torch.Tensor,
-    flow: torch.Tensor,
-    masks: torch.Tensor,
-    reassign: bool = True,
-    neighbours: int = 8,
-    fallback_residual: float = 0.1,
-    robust_iters: int = 5,
-    robust_scale: float = 0.02,
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Steps 1 and 2 (module docstring): every slot's motion from the flow alone.
-
-    pc1, flow (B, N, 3), masks (B, N, S) -> rot (B, S, 3, 3), trans (B, S, 3), the masks the
-    motions were fitted to (B, N, S), and keep (B, N) bool: the points that some slot motion
-    explains (all of them without ``reassign``). The arguments are those of
-    :class:`PartMotionEstimator`.
-    """
-    rot, trans = robust_kabsch(pc1, pc1 + flow, masks, robust_iters, robust_scale)
-    keep = torch.ones(pc1.shape[:2], dtype=torch.bool, device=pc1.device)
-    if not reassign:
-        return rot, trans, masks, keep
-    fit_masks, keep = assign_motions(pc1, flow, rot, trans, neighbours, fallback_residual)
-    fit_masks = fit_masks * keep[..., None]
-    # refitted to the points each motion now moves: the first fit was its slot's
-    rot, trans = robust_kabsch(pc1, pc1 + flow, fit_masks, robust_iters, robust_scale)
-    return rot, trans, fit_masks, keep
-
-
 class PartMotionEstimator:
     """Rigid motion of every slot from frame 1 to frame 2 (module docstring).
 
@@ -124,11 +95,19 @@ class PartMotionEstimator:
         dtype = pc1.dtype
         pc1, pc2, flow = pc1.double(), pc2.double(), flow.double()
         masks1, masks2 = masks1.double(), masks2.double()
-        rot, trans, fit_masks, keep = flow_motions(
-            pc1, flow, masks1, self.reassign, self.neighbours, self.fallback_residual,
-            self.robust_iters, self.robust_scale)
+        rot, trans = robust_kabsch(pc1, pc1 + flow, masks1, self.robust_iters, self.robust_scale)
+        start, fit_masks = flow, masks1
+        keep = torch.ones(pc1.shape[:2], dtype=torch.bool, device=pc1.device)
+        if self.reassign:
+            fit_masks, keep = assign_motions(pc1, flow, rot, trans, self.neighbours,
+                                             self.fallback_residual)
+            fit_masks = fit_masks * keep[..., None]
+            # refitted to the points each motion now moves: the first fit was its slot's
+            rot, trans = robust_kabsch(pc1, pc1 + flow, fit_masks, self.robust_iters,
+                                       self.robust_scale)
         refined = rigid_flow(pc1, fit_masks, rot, trans)
-        start = torch.where(keep[..., None], refined, flow) if self.reassign else flow
+        if self.reassign:
+            start = torch.where(keep[..., None], refined, flow)
         if self.method != "kabsch":
             if self.method == "oa_icp":
                 masks2 = align_slots(pc1, pc2, fit_masks, masks2, start)

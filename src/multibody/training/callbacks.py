@@ -10,13 +10,9 @@ import torch
 from torch.utils.data import DataLoader, Subset
 
 from multibody.geometry.rotations import part_residuals, rigid_flow
-from multibody.motion import flow_motions
 from multibody.training.module import MultibodyModule
 
 log = logging.getLogger(__name__)
-
-#: whose slot motions the consensus measures the flow against
-CONSENSUS_MOTIONS = ("flow", "head")
 
 
 def _memory_of(pl_module: L.LightningModule):
@@ -135,42 +131,22 @@ class OnlineFlowUpdate(L.Callback):
 
 
 class ConsensusReweighting(L.Callback):
-    """beta^s_i = exp(-tau || R^s p_i + t^s - p'_i ||), weights l_seg.
+    """beta^s_i = exp(-tau || R^s p_i + t^s - p'_i ||), from the motion head, weights l_seg.
 
     The paper's eq. read literally: each slot's term of point i gets that slot's own
-    agreement. ``motions`` says whose slot motions (R^s, t^s) those are: ``flow``, each slot's
-    robust Kabsch fit of the flow memory over the predicted masks with the reassignment of
-    :func:`multibody.motion.flow_motions` (its other arguments); ``head``, the motion head's
-    (the paper's). It plugs itself into the module (``pl_module.consensus``); before
-    ``warmup_epochs`` it returns None (no reweighting), so that the weights of untrained
-    masks cannot zero the loss.
+    agreement. It plugs itself into the module (``pl_module.consensus``); before
+    ``warmup_epochs`` it returns None (no reweighting), so an untrained motion head cannot
+    zero the loss.
     ``tau = None`` disables consensus (the ablation row without it).
     """
 
-    def __init__(
-        self,
-        tau: float | None = 1.0,
-        warmup_epochs: int = 2,
-        motions: str = "flow",
-        reassign: bool = True,
-        neighbours: int = 8,
-        fallback_residual: float = 0.1,
-        robust_iters: int = 5,
-        robust_scale: float = 0.02,
-    ) -> None:
+    def __init__(self, tau: float | None = 1.0, warmup_epochs: int = 2) -> None:
         if tau is not None and not tau > 0:
             raise ValueError(f"model.tau must be > 0 (or null to disable consensus), got {tau}")
         if warmup_epochs < 0:
             raise ValueError(f"warmup_epochs must be >= 0, got {warmup_epochs}")
-        if motions not in CONSENSUS_MOTIONS:
-            raise ValueError(f"consensus_reweighting.motions must be one of {CONSENSUS_MOTIONS},"
-                             f" got {motions!r}")
         self.tau = tau
         self.warmup_epochs = warmup_epochs
-        self.motions = motions
-        self.fit_options = {"reassign": reassign, "neighbours": neighbours,
-                            "fallback_residual": fallback_residual,
-                            "robust_iters": robust_iters, "robust_scale": robust_scale}
         self.active = False
 
     def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
@@ -188,22 +164,12 @@ class ConsensusReweighting(L.Callback):
         self._update(trainer)
 
     def weights(
-        self,
-        points: torch.Tensor,
-        target: torch.Tensor,
-        masks: torch.Tensor,
-        rot: torch.Tensor,
-        trans: torch.Tensor,
+        self, points: torch.Tensor, target: torch.Tensor, rot: torch.Tensor, trans: torch.Tensor
     ) -> torch.Tensor:
-        """beta (B, N, S), detached: points, target (B, N, 3), masks (B, N, S), the head's
-        motions rot (B, S, 3, 3), trans (B, S, 3) (used with ``motions="head"`` only)."""
+        """beta (B, N, S), detached, for points/target (B, N, 3) and motions (B, S, ...)."""
         with torch.no_grad():
-            if self.motions == "flow":
-                fit = flow_motions(points.double(), (target - points).double(),
-                                   masks.double(), **self.fit_options)
-                rot, trans = fit[0].to(points.dtype), fit[1].to(points.dtype)
             dist = part_residuals(points, target, rot, trans)  # (B, S, N)
             return torch.exp(-self.tau * dist).transpose(1, 2)
 
-    def __call__(self, points, target, masks, rot, trans) -> torch.Tensor | None:
-        return self.weights(points, target, masks, rot, trans) if self.active else None
+    def __call__(self, points, target, rot, trans) -> torch.Tensor | None:
+        return self.weights(points, target, rot, trans) if self.active else None

@@ -200,8 +200,7 @@ class MultibodyModule(L.LightningModule):
         target = points + flow
         with torch.no_grad():
             kabsch = weighted_kabsch(points, target, masks.detach().transpose(1, 2))
-        beta = (None if self.consensus is None
-                else self.consensus(points, target, masks.detach(), rot, trans))
+        beta = None if self.consensus is None else self.consensus(points, target, rot, trans)
         return flow, kabsch, beta
 
     def _reverse_frame(self, batch: dict, out: dict[str, torch.Tensor]) -> dict[str, Any] | None:
